@@ -1,0 +1,28 @@
+//! # tod-core
+//!
+//! The inference side of `tod`, the multi-layer tiny-obstacle discovery method for one
+//! monocular road camera. This crate is `#![no_std]` and never uses `alloc`: every stage is a
+//! function over borrowed views that writes its output into memory the caller provides, and
+//! every per-frame computation is integer or fixed point, so the results are identical bit for
+//! bit on every target.
+//!
+//! So far the crate holds the shared vocabulary the stages are written in:
+//!
+//! - [`image`]: borrowed, strided image views ([`ImageView`], [`ImageViewMut`]) over any
+//!   pixel type, checked once at construction so that later indexing cannot go out of bounds;
+//! - [`rect`]: integer rectangles ([`Rect`]) with intersection, union and IoU in exact integer
+//!   arithmetic;
+//! - [`error`]: the small `Copy` error type ([`Error`]) that every fallible call returns.
+//!
+//! The edge forest, layers, superpixels, occlusion edges, proposals and the regressor arrive
+//! stage by stage, each in a module named after the stage.
+#![no_std]
+#![forbid(unsafe_code)]
+
+pub mod error;
+pub mod image;
+pub mod rect;
+
+pub use error::Error;
+pub use image::{ImageView, ImageViewMut};
+pub use rect::Rect;

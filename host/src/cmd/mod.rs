@@ -1,0 +1,5 @@
+//! One module per `tod` command: its clap arguments and its `run` function.
+
+pub mod eval;
+pub mod eval_edges;
+pub mod synth;

@@ -1,0 +1,4 @@
+//! Dataset readers: the Lost and Found layout (the real download and the synthetic one) and
+//! BSDS500.
+
+pub mod layout;

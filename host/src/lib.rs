@@ -1,0 +1,13 @@
+//! # tod-host
+//!
+//! The std harness around `tod-core`: dataset readers (the Lost and Found layout, BSDS500), the
+//! synthetic road-scene generator, evaluation metrics with their reports and plots, and the
+//! `tod` command line. Training, the float reference and benchmarks arrive with later stages.
+
+pub mod cmd;
+pub mod dataset;
+pub mod imageio;
+pub mod output;
+pub mod plot;
+pub mod progress;
+pub mod rng;

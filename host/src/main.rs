@@ -1,0 +1,36 @@
+//! `tod`: tiny obstacle discovery on road images. See `tod --help`.
+
+use clap::{Parser, Subcommand};
+use tod_host::cmd;
+
+/// Tiny obstacle discovery for automotive edge compute.
+#[derive(Parser)]
+#[command(name = "tod", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Write a synthetic road-scene dataset in the Lost and Found layout.
+    Synth(cmd::synth::Args),
+    /// Evaluate a detector's probability maps and boxes on a dataset split.
+    Eval(cmd::eval::Args),
+    /// Run the BSDS boundary benchmark (ODS, OIS, AP) on edge maps.
+    EvalEdges(cmd::eval_edges::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Synth(a) => cmd::synth::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
+        Command::EvalEdges(a) => cmd::eval_edges::run(a),
+    };
+    if let Err(e) = result {
+        // One line: the cause chain joined by ": ".
+        eprintln!("tod: error: {e:#}");
+        std::process::exit(1);
+    }
+}
