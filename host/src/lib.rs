@@ -10,4 +10,5 @@ pub mod imageio;
 pub mod output;
 pub mod plot;
 pub mod progress;
+pub mod reference;
 pub mod rng;
