@@ -27,6 +27,8 @@ pub enum Error {
     },
     /// A rectangle does not lie inside the image it refers to.
     RectOutOfBounds,
+    /// A parameter lies outside the range the stage supports (e.g. a filter radius).
+    ParameterOutOfRange,
     /// Two inputs that must have the same size do not.
     SizeMismatch {
         /// Width and height of the first input.
@@ -47,6 +49,7 @@ impl fmt::Display for Error {
                 write!(f, "buffer holds {got} elements, {needed} needed")
             }
             Error::RectOutOfBounds => f.write_str("rectangle lies outside the image"),
+            Error::ParameterOutOfRange => f.write_str("parameter outside the supported range"),
             Error::SizeMismatch { expected, got } => write!(
                 f,
                 "size mismatch: expected {}x{}, got {}x{}",

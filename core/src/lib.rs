@@ -23,6 +23,7 @@ pub mod channels;
 pub mod error;
 pub mod image;
 pub mod rect;
+pub mod triangle;
 
 pub use error::Error;
 pub use image::{ImageView, ImageViewMut};

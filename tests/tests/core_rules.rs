@@ -67,17 +67,16 @@ fn core_source_keeps_its_rules() {
                     continue;
                 }
                 if line.contains(needle) {
-                    found.push(format!(
-                        "{}:{}: `{needle}` ({why})",
-                        f.display(),
-                        n + 1
-                    ));
+                    found.push(format!("{}:{}: `{needle}` ({why})", f.display(), n + 1));
                 }
             }
         }
     }
     assert!(found.is_empty(), "core rules broken:\n{}", found.join("\n"));
-    let lib = std::fs::read_to_string(files.iter().find(|p| p.ends_with("lib.rs")).unwrap())
-        .unwrap();
-    assert!(lib.contains("#![no_std]"), "core/src/lib.rs must be #![no_std]");
+    let lib =
+        std::fs::read_to_string(files.iter().find(|p| p.ends_with("lib.rs")).unwrap()).unwrap();
+    assert!(
+        lib.contains("#![no_std]"),
+        "core/src/lib.rs must be #![no_std]"
+    );
 }
