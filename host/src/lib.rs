@@ -11,4 +11,5 @@ pub mod metrics;
 pub mod output;
 pub mod plot;
 pub mod progress;
+pub mod report;
 pub mod rng;
