@@ -7,8 +7,10 @@
 pub mod cmd;
 pub mod dataset;
 pub mod imageio;
+pub mod metrics;
 pub mod output;
 pub mod plot;
 pub mod progress;
 pub mod reference;
+pub mod report;
 pub mod rng;
