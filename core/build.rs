@@ -11,6 +11,8 @@ const L_TABLE_LEN: usize = 4097;
 /// the table.
 const Y_SCALE: f64 = 255.0 * 1_048_576.0;
 const L_TABLE_SHIFT: u32 = 16;
+/// Entries of the arctangent table over [0, 1] (1024 intervals plus the end point).
+const ATAN_TABLE_LEN: usize = 1025;
 
 fn lightness(y: f64) -> f64 {
     // CIE lightness scaled to [0, 100/270], the range the edge detector's channels use.
@@ -37,6 +39,23 @@ fn main() {
         }
     }
     s.push_str("];\n");
-    std::fs::write(std::path::Path::new(&out).join("luv_tables.rs"), s).expect("write table");
+
+    // atan(t) for t = i / 1024, i = 0..=1024, in units of π / 65536 (so atan(1) = 16384).
+    s.push_str("/// `atan(i / 1024)` in units of π/65536 (see `channels::gradient`).\n");
+    let _ = writeln!(
+        s,
+        "pub(crate) static ATAN_TABLE: [u16; {}] = [",
+        ATAN_TABLE_LEN
+    );
+    for i in 0..ATAN_TABLE_LEN {
+        let t = i as f64 / (ATAN_TABLE_LEN - 1) as f64;
+        let q = (t.atan() / std::f64::consts::PI * 65536.0).round() as u16;
+        let _ = write!(s, "{q},");
+        if i % 16 == 15 {
+            s.push('\n');
+        }
+    }
+    s.push_str("];\n");
+    std::fs::write(std::path::Path::new(&out).join("tables.rs"), s).expect("write table");
     println!("cargo:rerun-if-changed=build.rs");
 }

@@ -18,7 +18,7 @@
 //! `luv_matches_float_over_all_colours` in the host's float reference): max 0.58 / 0.68 / 0.78
 //! LSB of Q0.16 on L / u / v, mean 0.25 LSB on each (the rounding to Q0.16 alone gives 0.25).
 
-include!(concat!(env!("OUT_DIR"), "/luv_tables.rs"));
+use super::tables::L_TABLE;
 
 /// Denominator of the integer XYZ values: `X = X_q / Y_SCALE`.
 pub const Y_SCALE: u32 = 255 << 20;

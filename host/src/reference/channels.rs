@@ -42,10 +42,168 @@ pub fn triangle(src: &[f64], w: usize, h: usize, r: usize) -> Vec<f64> {
     out
 }
 
+/// Gradient magnitude and orientation (mod π, radians) of three colour planes (values in
+/// [0, 1]): central differences, one-sided at the border; per pixel the plane with the
+/// largest magnitude (first on ties).
+pub fn magnitude_orientation(planes: [&[f64]; 3], w: usize, h: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut mag = vec![0.0; w * h];
+    let mut ori = vec![0.0; w * h];
+    let d = |a: f64, b: f64, one_sided: bool| if one_sided { b - a } else { (b - a) / 2.0 };
+    for y in 0..h {
+        for x in 0..w {
+            let mut best = (0.0f64, 0.0f64, 0.0f64);
+            for p in planes {
+                let gx = if w > 1 {
+                    let (a, b) = (x.saturating_sub(1), (x + 1).min(w - 1));
+                    d(p[y * w + a], p[y * w + b], x == 0 || x == w - 1)
+                } else {
+                    0.0
+                };
+                let gy = if h > 1 {
+                    let (a, b) = (y.saturating_sub(1), (y + 1).min(h - 1));
+                    d(p[a * w + x], p[b * w + x], y == 0 || y == h - 1)
+                } else {
+                    0.0
+                };
+                let m2 = gx * gx + gy * gy;
+                if m2 > best.0 {
+                    best = (m2, gx, gy);
+                }
+            }
+            mag[y * w + x] = best.0.sqrt();
+            let mut o = best.2.atan2(best.1);
+            if o < 0.0 {
+                o += std::f64::consts::PI;
+            }
+            if o >= std::f64::consts::PI {
+                o -= std::f64::consts::PI;
+            }
+            ori[y * w + x] = o;
+        }
+    }
+    (mag, ori)
+}
+
+/// `M / (triangle(M, 4) + 0.01)`.
+pub fn normalise(mag: &[f64], w: usize, h: usize) -> Vec<f64> {
+    let s = triangle(mag, w, h, 4);
+    mag.iter().zip(&s).map(|(m, s)| m / (s + 0.01)).collect()
+}
+
+/// Four orientation histograms of `bin` x `bin` cells: soft (linear) in angle between the
+/// two nearest bins of width π/4, wrapping at π; hard in space; divided by `bin²`.
+pub fn histogram(mag: &[f64], ori: &[f64], w: usize, h: usize, bin: usize) -> Vec<Vec<f64>> {
+    let (wb, hb) = (w / bin, h / bin);
+    let mut out = vec![vec![0.0; wb * hb]; 4];
+    for y in 0..hb * bin {
+        for x in 0..wb * bin {
+            let pos = ori[y * w + x] / std::f64::consts::PI * 4.0;
+            let b0 = (pos.floor() as usize).min(3);
+            let frac = pos - b0 as f64;
+            let m = mag[y * w + x] / (bin * bin) as f64;
+            let cell = (y / bin) * wb + x / bin;
+            out[b0][cell] += m * (1.0 - frac);
+            out[(b0 + 1) % 4][cell] += m * frac;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    /// A random test image: smooth ramps and blobs plus noise, as three Q0.16 planes.
+    fn test_planes(w: usize, h: usize, seed: u64) -> [Vec<u16>; 3] {
+        let mut rng = Rng::new(seed);
+        std::array::from_fn(|_| {
+            let (fx, fy, ph) = (
+                rng.uniform(0.02, 0.4),
+                rng.uniform(0.02, 0.4),
+                rng.uniform(0.0, 6.0),
+            );
+            (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as f64, (i / w) as f64);
+                    let v = 0.5 + 0.3 * (fx * x + ph).sin() * (fy * y).cos() + 0.05 * rng.normal();
+                    (v.clamp(0.0, 0.9999) * 65536.0) as u16
+                })
+                .collect()
+        })
+    }
+
+    /// Gradient stage against the float reference on the same Q0.16 input: magnitude within
+    /// half an LSB of Q1.15, orientation within 1.5 units of π/65536 wherever the gradient is not tiny,
+    /// normalised magnitude and histograms within the bounds measured (docs/fixed-point.md).
+    #[test]
+    fn gradient_stage_matches_float() {
+        use tod_core::channels::gradient as g;
+        let (w, h) = (67, 45);
+        let planes = test_planes(w, h, 11);
+        let views = [0, 1, 2].map(|k| tod_core::ImageView::new(&planes[k], w, h).unwrap());
+        let (mut m, mut o) = (vec![0u16; w * h], vec![0u16; w * h]);
+        g::magnitude_orientation(views, &mut m, &mut o).unwrap();
+        let pf: Vec<Vec<f64>> = planes
+            .iter()
+            .map(|p| p.iter().map(|&v| f64::from(v) / 65536.0).collect())
+            .collect();
+        let (mf, of) = magnitude_orientation([&pf[0], &pf[1], &pf[2]], w, h);
+        let mut max_m = 0f64;
+        let mut max_o = 0f64;
+        for i in 0..w * h {
+            max_m = max_m.max((f64::from(m[i]) - mf[i] * 32768.0).abs());
+            if mf[i] > 1e-3 {
+                let d = (f64::from(o[i]) - of[i] / std::f64::consts::PI * 65536.0).abs();
+                max_o = max_o.max(d.min(65536.0 - d));
+            }
+        }
+        assert!(max_m <= 0.5 + 1e-9, "magnitude error {max_m} LSB");
+        assert!(max_o <= 1.5, "orientation error {max_o} units");
+
+        let mut tmp = vec![0u32; tod_core::triangle::scratch_len(w, 4)];
+        let mut s = vec![0u16; w * h];
+        tod_core::triangle::smooth(
+            tod_core::ImageView::new(&m, w, h).unwrap(),
+            4,
+            &mut tmp,
+            &mut s,
+        )
+        .unwrap();
+        let mut n = m.clone();
+        g::normalise(&mut n, &s).unwrap();
+        let nf = normalise(&mf, w, h);
+        let max_n = n
+            .iter()
+            .zip(&nf)
+            .map(|(&q, &f)| (f64::from(q) - f * 2048.0).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            max_n <= 1.5,
+            "normalised magnitude error {max_n} LSB of Q5.11"
+        );
+
+        for bin in [1usize, 2] {
+            let mut hist = vec![0u16; 4 * (w / bin) * (h / bin)];
+            g::histogram(
+                tod_core::ImageView::new(&n, w, h).unwrap(),
+                tod_core::ImageView::new(&o, w, h).unwrap(),
+                bin,
+                &mut hist,
+            )
+            .unwrap();
+            let hf = histogram(&nf, &of, w, h, bin);
+            let plane = (w / bin) * (h / bin);
+            let max_h = (0..4 * plane)
+                .map(|i| (f64::from(hist[i]) - hf[i / plane][i % plane] * 2048.0).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                max_h <= 1.5,
+                "histogram (bin {bin}) error {max_h} LSB of Q5.11"
+            );
+            eprintln!("gradient stage: |M| {max_m:.2} LSB, O {max_o:.2} units, Mn {max_n:.2} LSB, H(bin {bin}) {max_h:.2} LSB");
+        }
+    }
 
     /// The core's triangle filter has exact integer weights: it differs from the real-valued
     /// filter only by its final rounding, at most half an LSB.

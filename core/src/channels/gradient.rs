@@ -1,0 +1,259 @@
+//! Gradient magnitude, orientation, normalisation and orientation histograms (spec §2.2,
+//! step 3), in integers.
+//!
+//! Formats:
+//! - input: colour planes in **u16 Q0.16** (the [`super::luv`] output, or its half-resolution
+//!   copy);
+//! - gradient magnitude `M`: **u16 Q1.15** (at most √2 for three Q0.16 planes, so it fits);
+//! - orientation `O`: **u16 in units of π/65536**, angle mod π in [0, π);
+//! - normalised magnitude `M / (triangle(M, 4) + 0.01)`: **u16 Q5.11** (the triangle's centre
+//!   weight is 1/25, so the ratio stays below 25 and never saturates);
+//! - orientation histograms: **u16 Q5.11**, 4 planes.
+//!
+//! Gradients are central differences, one-sided at the border (as the reference does); per
+//! pixel the colour plane with the largest squared magnitude gives both `M` and `O` (first
+//! plane on ties). The magnitude is an exact integer square root; the orientation comes from a
+//! 1025-entry arctangent table over [0, 1] built at build time, with octant reduction and
+//! linear interpolation. Histograms bin the orientation softly (linearly between the two
+//! nearest of 4 bins, wrapping at π) and space hard (`bin` x `bin` cells), each divided by
+//! `bin²`.
+
+use super::tables::ATAN_TABLE;
+use crate::{Error, ImageView};
+
+/// Number of orientation bins (spec §2.1: 4 orientations).
+pub const ORIENTATIONS: usize = 4;
+/// The normalisation constant 0.01 in Q1.15 (rounded).
+const NORM_CONST_Q15: u32 = 328;
+
+/// Integer square root: the largest `r` with `r² ≤ n`.
+pub fn isqrt(n: u64) -> u64 {
+    if n < 2 {
+        return n;
+    }
+    // Bit-by-bit method: exact and free of floating point.
+    let mut rem = n;
+    let mut root = 0u64;
+    let mut bit = 1u64 << ((63 - n.leading_zeros()) & !1);
+    while bit != 0 {
+        if rem >= root + bit {
+            rem -= root + bit;
+            root = (root >> 1) + bit;
+        } else {
+            root >>= 1;
+        }
+        bit >>= 2;
+    }
+    root
+}
+
+/// The angle of (`dx`, `dy`) mod π, in units of π/65536, in [0, 65536).
+pub fn orientation(dx: i32, dy: i32) -> u16 {
+    let (dx, dy) = if dy < 0 {
+        (-i64::from(dx), -i64::from(dy))
+    } else {
+        (i64::from(dx), i64::from(dy))
+    };
+    let (ax, ay) = (dx.unsigned_abs(), dy.unsigned_abs());
+    if ax == 0 && ay == 0 {
+        return 0;
+    }
+    let (lo, hi) = if ay <= ax { (ay, ax) } else { (ax, ay) };
+    // t = lo / hi in Q16, in [0, 1].
+    let t = (lo << 16) / hi;
+    let idx = (t >> 6) as usize;
+    let frac = (t & 63) as u32;
+    let a0 = ATAN_TABLE.get(idx).map_or(16384, |&v| u32::from(v));
+    let a1 = ATAN_TABLE.get(idx + 1).map_or(a0, |&v| u32::from(v));
+    // The table is increasing, so a1 ≥ a0.
+    let a = a0 + (((a1 - a0) * frac + 32) >> 6);
+    let first_quadrant = if ay <= ax { a } else { 32768 - a };
+    let theta = if dx < 0 {
+        65536 - first_quadrant
+    } else {
+        first_quadrant
+    };
+    (theta & 0xFFFF) as u16
+}
+
+/// One-sided at the ends, central inside: `I[i+1] - I[i-1]`, doubled at the ends so every
+/// difference is twice the derivative.
+fn diff(prev: u16, next: u16, one_sided: bool) -> i32 {
+    let d = i32::from(next) - i32::from(prev);
+    if one_sided {
+        2 * d
+    } else {
+        d
+    }
+}
+
+/// Gradient magnitude (Q1.15) and orientation (π/65536) of three colour planes of the same
+/// size; `mag` and `orient` are tightly packed `width · height`.
+pub fn magnitude_orientation(
+    planes: [ImageView<'_, u16>; 3],
+    mag: &mut [u16],
+    orient: &mut [u16],
+) -> Result<(), Error> {
+    let (w, h) = (planes[0].width(), planes[0].height());
+    for p in &planes[1..] {
+        if (p.width(), p.height()) != (w, h) {
+            return Err(Error::SizeMismatch {
+                expected: (w, h),
+                got: (p.width(), p.height()),
+            });
+        }
+    }
+    for out in [&*mag, &*orient] {
+        if out.len() < w * h {
+            return Err(Error::BufferTooSmall {
+                needed: w * h,
+                got: out.len(),
+            });
+        }
+    }
+    for y in 0..h {
+        let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        let y_one_sided = y == 0 || y == h - 1;
+        for x in 0..w {
+            let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
+            let x_one_sided = x == 0 || x == w - 1;
+            let mut best = (0u64, 0i32, 0i32);
+            for p in &planes {
+                let (Some(r), Some(ra), Some(rb)) = (p.row(y), p.row(ya), p.row(yb)) else {
+                    return Err(Error::EmptyImage);
+                };
+                let dx = if w > 1 {
+                    diff(r[xa], r[xb], x_one_sided)
+                } else {
+                    0
+                };
+                let dy = if h > 1 {
+                    diff(ra[x], rb[x], y_one_sided)
+                } else {
+                    0
+                };
+                let m2 = (i64::from(dx) * i64::from(dx) + i64::from(dy) * i64::from(dy)) as u64;
+                if m2 > best.0 {
+                    best = (m2, dx, dy);
+                }
+            }
+            // M = sqrt(dx² + dy²) / 2 / 65536 in Q1.15 = sqrt(m2) / 4, rounded.
+            let m = (isqrt(best.0 * 4) + 4) >> 3;
+            mag[y * w + x] = m as u16;
+            orient[y * w + x] = orientation(best.1, best.2);
+        }
+    }
+    Ok(())
+}
+
+/// Normalises the magnitude in place: `M / (S + 0.01)` with `S` the triangle-smoothed
+/// magnitude (radius 4), both Q1.15; the result is Q5.11.
+pub fn normalise(mag: &mut [u16], smoothed: &[u16]) -> Result<(), Error> {
+    if smoothed.len() < mag.len() {
+        return Err(Error::BufferTooSmall {
+            needed: mag.len(),
+            got: smoothed.len(),
+        });
+    }
+    for (m, &s) in mag.iter_mut().zip(smoothed) {
+        let den = u32::from(s) + NORM_CONST_Q15;
+        let q = ((u32::from(*m) << 11) + den / 2) / den;
+        *m = q.min(u32::from(u16::MAX)) as u16;
+    }
+    Ok(())
+}
+
+/// Orientation histograms: `ORIENTATIONS` planes of `(width/bin) x (height/bin)` written one
+/// after another into `out`, from the normalised magnitude (Q5.11) and the orientation.
+pub fn histogram(
+    mag: ImageView<'_, u16>,
+    orient: ImageView<'_, u16>,
+    bin: usize,
+    out: &mut [u16],
+) -> Result<(), Error> {
+    let (w, h) = (mag.width(), mag.height());
+    if (orient.width(), orient.height()) != (w, h) {
+        return Err(Error::SizeMismatch {
+            expected: (w, h),
+            got: (orient.width(), orient.height()),
+        });
+    }
+    if bin == 0 || bin > 8 {
+        return Err(Error::ParameterOutOfRange);
+    }
+    let (wb, hb) = (w / bin, h / bin);
+    let plane = wb * hb;
+    if out.len() < ORIENTATIONS * plane {
+        return Err(Error::BufferTooSmall {
+            needed: ORIENTATIONS * plane,
+            got: out.len(),
+        });
+    }
+    // Sum of weights per cell: magnitude · (1 − frac or frac) in Q14, over bin² pixels.
+    let den = 16384u64 * (bin * bin) as u64;
+    for cy in 0..hb {
+        for cx in 0..wb {
+            let mut acc = [0u64; ORIENTATIONS];
+            for y in cy * bin..(cy + 1) * bin {
+                let (Some(mr), Some(or)) = (mag.row(y), orient.row(y)) else {
+                    return Err(Error::EmptyImage);
+                };
+                for x in cx * bin..(cx + 1) * bin {
+                    let (m, o) = (u64::from(mr[x]), u32::from(or[x]));
+                    let b0 = (o >> 14) as usize;
+                    let frac = u64::from(o & 16383);
+                    acc[b0] += m * (16384 - frac);
+                    acc[(b0 + 1) % ORIENTATIONS] += m * frac;
+                }
+            }
+            for (k, a) in acc.iter().enumerate() {
+                out[k * plane + cy * wb + cx] = ((a + den / 2) / den) as u16;
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn isqrt_is_exact() {
+        for n in [0u64, 1, 2, 3, 4, 15, 16, 17, 1 << 40, u64::MAX] {
+            let r = isqrt(n);
+            assert!(r * r <= n, "{n}");
+            assert!((r + 1).checked_mul(r + 1).is_none_or(|s| s > n), "{n}");
+        }
+    }
+
+    #[test]
+    fn orientation_quadrants() {
+        assert_eq!(orientation(5, 0), 0);
+        assert_eq!(orientation(-5, 0), 0); // π ≡ 0
+        assert_eq!(orientation(0, 5), 32768); // π/2
+        assert_eq!(orientation(0, -5), 32768);
+        assert_eq!(orientation(5, 5), 16384); // π/4
+        assert_eq!(orientation(-5, 5), 49152); // 3π/4
+        assert_eq!(orientation(5, -5), 49152); // −π/4 ≡ 3π/4
+        assert_eq!(orientation(0, 0), 0);
+    }
+
+    #[test]
+    fn vertical_step_edge() {
+        // Columns 0-1 dark, 2-3 bright in the first plane: the gradient points along +x.
+        let a: [u16; 8] = [0, 0, 65535, 65535, 0, 0, 65535, 65535];
+        let z = [0u16; 8];
+        let (pa, pz) = (
+            ImageView::new(&a, 4, 2).unwrap(),
+            ImageView::new(&z, 4, 2).unwrap(),
+        );
+        let (mut m, mut o) = ([0u16; 8], [0u16; 8]);
+        magnitude_orientation([pa, pz, pz], &mut m, &mut o).unwrap();
+        // x = 1: (65535 − 0) / 2 per pixel = 0.49999 → Q1.15 16384.
+        assert_eq!(m[1], 16384);
+        assert_eq!(m[2], 16384);
+        assert_eq!(m[0], 0);
+        assert!(o.iter().all(|&v| v == 0));
+    }
+}
