@@ -19,6 +19,7 @@
 #![no_std]
 #![forbid(unsafe_code)]
 
+pub mod arena;
 pub mod channels;
 pub mod error;
 pub mod image;

@@ -1,15 +1,238 @@
 //! Edge channels (spec §2.2): the colour, gradient-magnitude and orientation-histogram planes
 //! the structured edge forest reads its features from.
 //!
-//! Built so far: [`luv`] (RGB to CIE-LUV), [`gradient`] (gradient magnitude, orientation,
-//! normalisation, orientation histograms) and [`resample`] (2x2 area downsampling). The
-//! triangle filter is [`crate::triangle`]. The assembly of the 13 channels follows.
+//! Stages, each usable alone: [`luv`] (RGB to CIE-LUV), [`resample`] (2x2 area
+//! downsampling), [`gradient`] (magnitude, orientation, normalisation, orientation
+//! histograms) and the triangle filter [`crate::triangle`]. [`compute`] chains them into the
+//! 13 channels at half resolution and their two smoothed copies.
+//!
+//! Channel order and formats (all `u16`, planes of `(width/2) x (height/2)` one after another):
+//!
+//! | index | channel | format |
+//! |---|---|---|
+//! | 0, 1, 2 | L, u, v, 2x2 area average | Q0.16 |
+//! | 3 | normalised gradient magnitude at full resolution, 2x2 average | Q5.11 |
+//! | 4..=7 | orientation histograms at full resolution, 2x2 cells | Q5.11 |
+//! | 8 | normalised gradient magnitude of the half-resolution LUV | Q5.11 |
+//! | 9..=12 | orientation histograms of the half-resolution LUV, 1x1 cells | Q5.11 |
+//!
+//! `reg` is every channel smoothed by the triangle filter of radius 1 (the pixel features),
+//! `sim` by radius 4 (the self-similarity features).
 
 pub mod gradient;
 pub mod luv;
 pub mod resample;
 
+use crate::arena::{bytes_for, Arena};
+use crate::{triangle, Error, ImageView};
+
 /// Tables built by `build.rs` in f64 (lightness curve, arctangent).
 mod tables {
     include!(concat!(env!("OUT_DIR"), "/tables.rs"));
+}
+
+/// Number of channels (spec §2.1: 3 colour + 2 scales × (1 magnitude + 4 orientations)).
+pub const CHANNELS: usize = 13;
+/// Radius of the gradient normalisation (spec: normRad 4).
+pub const NORM_RADIUS: usize = 4;
+/// Radius of the regular smoothing (spec: chnSmooth 2 / shrink 2).
+pub const REG_RADIUS: usize = 1;
+/// Radius of the self-similarity smoothing (spec: simSmooth 8 / shrink 2).
+pub const SIM_RADIUS: usize = 4;
+
+/// The 13 channels of a frame, smoothed twice, at half resolution.
+#[derive(Debug)]
+pub struct Channels<'a> {
+    /// Width of each plane (input width / 2).
+    pub width: usize,
+    /// Height of each plane (input height / 2).
+    pub height: usize,
+    /// Regular copy, `CHANNELS` planes.
+    pub reg: &'a [u16],
+    /// Self-similarity copy, `CHANNELS` planes.
+    pub sim: &'a [u16],
+}
+
+impl Channels<'_> {
+    /// Plane `k` of the regular copy.
+    pub fn reg_plane(&self, k: usize) -> Option<&[u16]> {
+        let n = self.width * self.height;
+        self.reg.get(k * n..(k + 1) * n)
+    }
+
+    /// Plane `k` of the self-similarity copy.
+    pub fn sim_plane(&self, k: usize) -> Option<&[u16]> {
+        let n = self.width * self.height;
+        self.sim.get(k * n..(k + 1) * n)
+    }
+}
+
+/// Scratch bytes [`compute`] needs for a `width` x `height` frame (outputs included).
+pub const fn scratch_len(width: usize, height: usize) -> usize {
+    let n = width * height;
+    let n2 = (width / 2) * (height / 2);
+    bytes_for::<u16>(3 * n) // LUV
+        + 3 * bytes_for::<u16>(n) // magnitude, orientation, smoothed magnitude
+        + bytes_for::<u32>(triangle::scratch_len(width, SIM_RADIUS))
+        + 3 * bytes_for::<u16>(CHANNELS * n2) // channels, reg, sim
+}
+
+/// Computes the channels of `rgb` (at least 2x2) in `scratch`; the result borrows it.
+pub fn compute<'a>(
+    rgb: ImageView<'_, [u8; 3]>,
+    scratch: &'a mut [u8],
+) -> Result<Channels<'a>, Error> {
+    let (w, h) = (rgb.width(), rgb.height());
+    let (w2, h2) = resample::half_size(w, h);
+    if w2 == 0 || h2 == 0 {
+        return Err(Error::EmptyImage);
+    }
+    let (n, n2) = (w * h, w2 * h2);
+    let needed = scratch_len(w, h);
+    if scratch.len() < needed {
+        return Err(Error::BufferTooSmall {
+            needed,
+            got: scratch.len(),
+        });
+    }
+    let mut arena = Arena::new(scratch);
+    let luv: &mut [u16] = arena.take(3 * n)?;
+    let mag: &mut [u16] = arena.take(n)?;
+    let ori: &mut [u16] = arena.take(n)?;
+    let sm: &mut [u16] = arena.take(n)?;
+    let tmp: &mut [u32] = arena.take(triangle::scratch_len(w, SIM_RADIUS))?;
+    let chns: &mut [u16] = arena.take(CHANNELS * n2)?;
+    let reg: &mut [u16] = arena.take(CHANNELS * n2)?;
+    let sim: &mut [u16] = arena.take(CHANNELS * n2)?;
+
+    // Colour: LUV at full resolution, channels 0-2 at half.
+    {
+        let (l, rest) = luv.split_at_mut(n);
+        let (u, v) = rest.split_at_mut(n);
+        luv::convert(rgb, l, u, v)?;
+    }
+    for k in 0..3 {
+        let plane = ImageView::new(&luv[k * n..(k + 1) * n], w, h)?;
+        resample::half(plane, &mut chns[k * n2..(k + 1) * n2])?;
+    }
+
+    // Scale 1: gradients of the full-resolution LUV, histograms over 2x2 cells.
+    {
+        let planes = [0, 1, 2].map(|k| ImageView::new(&luv[k * n..(k + 1) * n], w, h));
+        let [p0, p1, p2] = planes;
+        gradient::magnitude_orientation([p0?, p1?, p2?], mag, ori)?;
+        triangle::smooth(ImageView::new(mag, w, h)?, NORM_RADIUS, tmp, sm)?;
+        gradient::normalise(mag, sm)?;
+        let (_, rest) = chns.split_at_mut(3 * n2);
+        let (m1, rest) = rest.split_at_mut(n2);
+        resample::half(ImageView::new(mag, w, h)?, m1)?;
+        gradient::histogram(
+            ImageView::new(mag, w, h)?,
+            ImageView::new(ori, w, h)?,
+            2,
+            &mut rest[..4 * n2],
+        )?;
+    }
+
+    // Scale 2: gradients of the half-resolution LUV (channels 0-2), 1x1 cells.
+    {
+        let (colour, rest) = chns.split_at_mut(3 * n2);
+        let planes = [0, 1, 2].map(|k| ImageView::new(&colour[k * n2..(k + 1) * n2], w2, h2));
+        let [p0, p1, p2] = planes;
+        let (mag2, ori2, sm2) = (&mut mag[..n2], &mut ori[..n2], &mut sm[..n2]);
+        gradient::magnitude_orientation([p0?, p1?, p2?], mag2, ori2)?;
+        triangle::smooth(ImageView::new(mag2, w2, h2)?, NORM_RADIUS, tmp, sm2)?;
+        gradient::normalise(mag2, sm2)?;
+        let (_, rest) = rest.split_at_mut(5 * n2);
+        let (m2, hist2) = rest.split_at_mut(n2);
+        m2.copy_from_slice(mag2);
+        gradient::histogram(
+            ImageView::new(mag2, w2, h2)?,
+            ImageView::new(ori2, w2, h2)?,
+            1,
+            &mut hist2[..4 * n2],
+        )?;
+    }
+
+    // The two smoothed copies.
+    for k in 0..CHANNELS {
+        let plane = ImageView::new(&chns[k * n2..(k + 1) * n2], w2, h2)?;
+        triangle::smooth(plane, REG_RADIUS, tmp, &mut reg[k * n2..(k + 1) * n2])?;
+        triangle::smooth(plane, SIM_RADIUS, tmp, &mut sim[k * n2..(k + 1) * n2])?;
+    }
+    Ok(Channels {
+        width: w2,
+        height: h2,
+        reg,
+        sim,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flat_grey_has_no_gradient() {
+        let px = [[128u8, 128, 128]; 8 * 6];
+        let img = ImageView::new(&px, 8, 6).unwrap();
+        let mut scratch = [0u8; 4096];
+        assert!(scratch_len(8, 6) <= scratch.len());
+        let c = compute(img, &mut scratch).unwrap();
+        assert_eq!((c.width, c.height), (4, 3));
+        let (l, _, _) = luv::rgb_to_luv([128, 128, 128]);
+        assert!(c.reg_plane(0).unwrap().iter().all(|&v| v == l));
+        for k in 3..CHANNELS {
+            assert!(
+                c.reg_plane(k).unwrap().iter().all(|&v| v == 0),
+                "channel {k}"
+            );
+            assert!(
+                c.sim_plane(k).unwrap().iter().all(|&v| v == 0),
+                "channel {k}"
+            );
+        }
+        assert!(c.reg_plane(CHANNELS).is_none());
+    }
+
+    fn fnv(h: u64, data: &[u16]) -> u64 {
+        data.iter()
+            .flat_map(|v| v.to_le_bytes())
+            .fold(h, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+    }
+
+    /// Golden vector of the whole channel stage on a fixed 32x24 pattern (a bright square on
+    /// a ramp, with pseudo-random texture), pinned bit for bit.
+    #[test]
+    fn golden_hash() {
+        let (w, h) = (32usize, 24usize);
+        let mut px = [[0u8; 3]; 32 * 24];
+        let mut s = 12345u32;
+        for (i, p) in px.iter_mut().enumerate() {
+            s = s.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            let (x, y) = (i % w, i / w);
+            let square = (10..20).contains(&x) && (8..16).contains(&y);
+            let v = (40 + 4 * y as u32 + if square { 90 } else { 0 } + (s >> 28)) as u8;
+            *p = [v, v.saturating_sub(10), v / 2 + 60];
+        }
+        let img = ImageView::new(&px, w, h).unwrap();
+        let mut scratch = [0u8; 26 * 1024];
+        let c = compute(img, &mut scratch).unwrap();
+        let hash = fnv(fnv(0xcbf2_9ce4_8422_2325, c.reg), c.sim);
+        assert_eq!(hash, 8_019_042_366_653_367_120);
+    }
+
+    #[test]
+    fn rejects_tiny_images_and_short_scratch() {
+        let px = [[1u8, 2, 3]; 4];
+        let mut scratch = [0u8; 16];
+        assert_eq!(
+            compute(ImageView::new(&px, 4, 1).unwrap(), &mut scratch).unwrap_err(),
+            Error::EmptyImage
+        );
+        assert!(matches!(
+            compute(ImageView::new(&px, 2, 2).unwrap(), &mut scratch).unwrap_err(),
+            Error::BufferTooSmall { .. }
+        ));
+    }
 }

@@ -109,6 +109,46 @@ pub fn histogram(mag: &[f64], ori: &[f64], w: usize, h: usize, bin: usize) -> Ve
     out
 }
 
+/// 2x2 area average (odd last row or column dropped).
+pub fn half(src: &[f64], w: usize, h: usize) -> Vec<f64> {
+    let (w2, h2) = (w / 2, h / 2);
+    let mut out = vec![0.0; w2 * h2];
+    for y in 0..h2 {
+        for x in 0..w2 {
+            let at = |dx: usize, dy: usize| src[(2 * y + dy) * w + 2 * x + dx];
+            out[y * w2 + x] = (at(0, 0) + at(1, 0) + at(0, 1) + at(1, 1)) / 4.0;
+        }
+    }
+    out
+}
+
+/// The 13 channels of an 8-bit RGB frame (row-major `[r, g, b]`), in real units, as
+/// `(reg, sim)`, each a list of 13 planes of `(w/2) x (h/2)`; order and meaning as in
+/// `tod_core::channels`.
+pub fn channels(rgb: &[[u8; 3]], w: usize, h: usize) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let (w2, h2) = (w / 2, h / 2);
+    let mut luv = [vec![0.0; w * h], vec![0.0; w * h], vec![0.0; w * h]];
+    for (i, px) in rgb.iter().enumerate() {
+        let [r, g, b] = px.map(|c| f64::from(c) / 255.0);
+        let (l, u, v) = rgb_to_luv(r, g, b);
+        luv[0][i] = l;
+        luv[1][i] = u;
+        luv[2][i] = v;
+    }
+    let mut chns: Vec<Vec<f64>> = luv.iter().map(|p| half(p, w, h)).collect();
+    let (m1, o1) = magnitude_orientation([&luv[0], &luv[1], &luv[2]], w, h);
+    let m1 = normalise(&m1, w, h);
+    chns.push(half(&m1, w, h));
+    chns.extend(histogram(&m1, &o1, w, h, 2));
+    let (m2, o2) = magnitude_orientation([&chns[0], &chns[1], &chns[2]], w2, h2);
+    let m2 = normalise(&m2, w2, h2);
+    chns.push(m2.clone());
+    chns.extend(histogram(&m2, &o2, w2, h2, 1));
+    let reg = chns.iter().map(|c| triangle(c, w2, h2, 1)).collect();
+    let sim = chns.iter().map(|c| triangle(c, w2, h2, 4)).collect();
+    (reg, sim)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -203,6 +243,82 @@ mod tests {
             );
             eprintln!("gradient stage: |M| {max_m:.2} LSB, O {max_o:.2} units, Mn {max_n:.2} LSB, H(bin {bin}) {max_h:.2} LSB");
         }
+    }
+
+    /// A test frame: a road-like scene of ramps, a bright box and noise.
+    fn test_frame(w: usize, h: usize, seed: u64) -> Vec<[u8; 3]> {
+        let mut rng = Rng::new(seed);
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let base = 60.0 + 80.0 * y as f64 / h as f64;
+                let in_box = (w / 3..w / 2).contains(&x) && (h / 2..3 * h / 4).contains(&y);
+                let v = if in_box { base + 60.0 } else { base } + 6.0 * rng.normal();
+                let c = |k: f64| (v * k).clamp(0.0, 255.0) as u8;
+                [c(1.0), c(0.95), c(0.9 + 0.1 * (x as f64 / w as f64))]
+            })
+            .collect()
+    }
+
+    /// All 13 channels, fixed point from RGB against f64 from RGB: the accumulated error of
+    /// the whole channel chain, per channel in LSB of its format (docs/fixed-point.md). Bounds
+    /// are the measured values rounded up: max 11.8 LSB, mean ≤ 0.57 LSB per channel, 2.4 %
+    /// (reg) and 0.5 % (sim) of values more than 1 LSB off.
+    #[test]
+    fn channels_match_float() {
+        let (w, h) = (96, 64);
+        let rgb = test_frame(w, h, 3);
+        let mut scratch = vec![0u8; tod_core::channels::scratch_len(w, h)];
+        let view = tod_core::ImageView::new(&rgb, w, h).unwrap();
+        let c = tod_core::channels::compute(view, &mut scratch).unwrap();
+        let (reg, sim) = channels(&rgb, w, h);
+        let mut worst = [0f64; 2];
+        let mut over = [0usize; 2];
+        let mut total = 0usize;
+        for k in 0..tod_core::channels::CHANNELS {
+            let scale = if k < 3 { 65536.0 } else { 2048.0 };
+            let pairs = [
+                (c.reg_plane(k).unwrap(), &reg[k]),
+                (c.sim_plane(k).unwrap(), &sim[k]),
+            ];
+            for (copy, (fixed, float)) in pairs.into_iter().enumerate() {
+                let errs: Vec<f64> = fixed
+                    .iter()
+                    .zip(float)
+                    .map(|(&q, &f)| (f64::from(q) - f * scale).abs())
+                    .collect();
+                let max = errs.iter().copied().fold(0.0, f64::max);
+                let mean = errs.iter().sum::<f64>() / errs.len() as f64;
+                let n_over = errs.iter().filter(|&&e| e > 1.0).count();
+                let name = ["reg", "sim"][copy];
+                eprintln!(
+                    "channel {k:2} {name}: max {max:.2} LSB, mean {mean:.3}, >1 LSB {n_over}"
+                );
+                assert!(max <= 12.0, "channel {k} {name}: max error {max} LSB");
+                assert!(mean <= 0.6, "channel {k} {name}: mean error {mean} LSB");
+                worst[copy] = worst[copy].max(max);
+                over[copy] += n_over;
+                if copy == 0 {
+                    total += errs.len();
+                }
+            }
+        }
+        eprintln!(
+            "channels: max error reg {:.2} LSB, sim {:.2} LSB; over 1 LSB: {over:?} of {total}",
+            worst[0], worst[1]
+        );
+        // Pixels off by more than 1 LSB: where two colour planes have almost the same gradient
+        // magnitude (the arg-max flips) or the gradient is a few LSB (its angle is ill-defined).
+        assert!(
+            over[0] * 100 <= 3 * total,
+            "reg: {} of {total} over 1 LSB",
+            over[0]
+        );
+        assert!(
+            over[1] * 100 <= total,
+            "sim: {} of {total} over 1 LSB",
+            over[1]
+        );
     }
 
     /// The core's triangle filter has exact integer weights: it differs from the real-valued

@@ -1,0 +1,86 @@
+//! Carving typed buffers out of the caller's scratch bytes.
+//!
+//! The caller owns all memory: a `&mut [u8]` (a `static` array in firmware, a `Vec` on the
+//! host). An [`Arena`] hands out aligned, zero-copy `&mut [T]` slices of it front to back,
+//! through `bytemuck`'s checked casts, so the core needs no `unsafe`. Each `take` may skip up
+//! to `align_of::<T>() - 1` bytes to align; [`bytes_for`] counts that worst case, so a scratch
+//! sized by the sum of `bytes_for` always suffices whatever its address.
+
+use crate::Error;
+use bytemuck::Pod;
+
+/// Bytes that `take::<T>(n)` may consume, alignment padding included.
+pub const fn bytes_for<T>(n: usize) -> usize {
+    n * core::mem::size_of::<T>() + core::mem::align_of::<T>() - 1
+}
+
+/// A front-to-back allocator over borrowed bytes. Nothing is ever freed; a new frame starts a
+/// new arena over the same bytes.
+#[derive(Debug)]
+pub struct Arena<'a> {
+    rest: &'a mut [u8],
+    used: usize,
+}
+
+impl<'a> Arena<'a> {
+    /// An arena over `buf`.
+    pub fn new(buf: &'a mut [u8]) -> Self {
+        Self { rest: buf, used: 0 }
+    }
+
+    /// Bytes consumed so far (the high-water mark of this arena).
+    pub fn used(&self) -> usize {
+        self.used
+    }
+
+    /// `n` zeroed elements of `T`, aligned, or `BufferTooSmall` (with the bytes still needed).
+    pub fn take<T: Pod>(&mut self, n: usize) -> Result<&'a mut [T], Error> {
+        let buf = core::mem::take(&mut self.rest);
+        let pad = buf.as_ptr().align_offset(core::mem::align_of::<T>());
+        let bytes = n
+            .checked_mul(core::mem::size_of::<T>())
+            .ok_or(Error::BufferTooSmall {
+                needed: usize::MAX,
+                got: buf.len(),
+            })?;
+        if pad > buf.len() || buf.len() - pad < bytes {
+            let got = buf.len();
+            self.rest = buf;
+            return Err(Error::BufferTooSmall {
+                needed: pad.saturating_add(bytes),
+                got,
+            });
+        }
+        let (_, aligned) = buf.split_at_mut(pad);
+        let (head, tail) = aligned.split_at_mut(bytes);
+        self.rest = tail;
+        self.used += pad + bytes;
+        head.fill(0);
+        bytemuck::try_cast_slice_mut(head).map_err(|_| Error::BufferTooSmall {
+            needed: bytes,
+            got: 0,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn carves_aligned_buffers_and_reports_shortage() {
+        let mut buf = [0xAAu8; 64];
+        // Start at an odd address to force padding.
+        let mut a = Arena::new(&mut buf[1..]);
+        let x: &mut [u8] = a.take(3).unwrap();
+        assert_eq!(x, &[0, 0, 0]);
+        let y: &mut [u32] = a.take(4).unwrap();
+        assert_eq!(y.as_ptr() as usize % 4, 0);
+        y[3] = 7;
+        assert!(a.used() <= 3 + bytes_for::<u32>(4));
+        let e = a.take::<u16>(100).unwrap_err();
+        assert!(matches!(e, Error::BufferTooSmall { .. }));
+        // A failed take leaves the rest usable.
+        assert!(a.take::<u16>(4).is_ok());
+    }
+}
