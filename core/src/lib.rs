@@ -20,12 +20,14 @@
 #![forbid(unsafe_code)]
 
 pub mod arena;
+pub mod bundle;
 pub mod channels;
+pub mod crc32;
 pub mod error;
 pub mod image;
 pub mod rect;
 pub mod triangle;
 
-pub use error::Error;
+pub use error::{Error, ModelError};
 pub use image::{ImageView, ImageViewMut};
 pub use rect::Rect;

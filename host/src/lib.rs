@@ -4,6 +4,7 @@
 //! synthetic road-scene generator, evaluation metrics with their reports and plots, and the
 //! `tod` command line. Training, the float reference and benchmarks arrive with later stages.
 
+pub mod bundle;
 pub mod cmd;
 pub mod dataset;
 pub mod imageio;

@@ -196,9 +196,9 @@ mod tests {
     }
 
     fn fnv(h: u64, data: &[u16]) -> u64 {
-        data.iter()
-            .flat_map(|v| v.to_le_bytes())
-            .fold(h, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+        data.iter().flat_map(|v| v.to_le_bytes()).fold(h, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+        })
     }
 
     /// Golden vector of the whole channel stage on a fixed 32x24 pattern (a bright square on

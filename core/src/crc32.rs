@@ -1,0 +1,52 @@
+//! CRC-32 (IEEE 802.3, reflected polynomial 0xEDB88320, initial value and final XOR
+//! 0xFFFFFFFF), the checksum of the model bundle's sections. The table is built at compile
+//! time.
+
+const fn make_table() -> [u32; 256] {
+    let mut table = [0u32; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u32;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 {
+                0xEDB8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
+            k += 1;
+        }
+        table[i] = c;
+        i += 1;
+    }
+    table
+}
+
+static TABLE: [u32; 256] = make_table();
+
+/// CRC-32 of `data`.
+pub fn crc32(data: &[u8]) -> u32 {
+    crc32_parts(&[data])
+}
+
+/// CRC-32 of the concatenation of `parts`, without joining them.
+pub fn crc32_parts(parts: &[&[u8]]) -> u32 {
+    !parts.iter().fold(!0u32, |c, part| {
+        part.iter().fold(c, |c, &b| {
+            TABLE[((c ^ u32::from(b)) & 0xFF) as usize] ^ (c >> 8)
+        })
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn check_values() {
+        // The standard check value of CRC-32/ISO-HDLC.
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+        assert_eq!(crc32(b""), 0);
+        assert_eq!(crc32_parts(&[b"1234", b"", b"56789"]), 0xCBF4_3926);
+    }
+}
