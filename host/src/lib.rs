@@ -7,6 +7,7 @@
 pub mod cmd;
 pub mod dataset;
 pub mod imageio;
+pub mod metrics;
 pub mod output;
 pub mod plot;
 pub mod progress;

@@ -1,0 +1,5 @@
+//! Evaluation metrics.
+
+pub mod boundary;
+pub mod matching;
+pub mod thin;
