@@ -24,19 +24,21 @@
 fn tables() -> &'static [[bool; 256]; 2] {
     static TABLES: std::sync::OnceLock<[[bool; 256]; 2]> = std::sync::OnceLock::new();
     TABLES.get_or_init(|| {
-        let mut t = [[false; 256]; 2];
-        for m in 0..256usize {
+        let deletable = |sub: usize, m: usize| {
             let x = |i: usize| (m >> ((i - 1) % 8)) & 1 == 1; // x(9) = x(1)
             let xh = (1..=4)
                 .filter(|&i| !x(2 * i - 1) && (x(2 * i) || x(2 * i + 1)))
                 .count();
             let n1 = (1..=4).filter(|&k| x(2 * k - 1) || x(2 * k)).count();
             let n2 = (1..=4).filter(|&k| x(2 * k) || x(2 * k + 1)).count();
-            let g12 = xh == 1 && (2..=3).contains(&n1.min(n2));
-            t[0][m] = g12 && !((x(2) || x(3) || !x(8)) && x(1));
-            t[1][m] = g12 && !((x(6) || x(7) || !x(4)) && x(5));
-        }
-        t
+            let g3 = if sub == 0 {
+                !((x(2) || x(3) || !x(8)) && x(1))
+            } else {
+                !((x(6) || x(7) || !x(4)) && x(5))
+            };
+            xh == 1 && (2..=3).contains(&n1.min(n2)) && g3
+        };
+        [0, 1].map(|sub| std::array::from_fn(|m| deletable(sub, m)))
     })
 }
 
@@ -94,7 +96,7 @@ impl Thinner {
                 self.stamp[p as usize] = r2;
             }
             self.next.clear();
-            for sub in 0..2 {
+            for (sub, table) in tables.iter().enumerate() {
                 self.del.clear();
                 for &p in &self.cand {
                     let p = p as usize;
@@ -105,7 +107,7 @@ impl Thinner {
                     for (i, &o) in nb.iter().enumerate() {
                         m |= (self.buf[(p as isize + o) as usize] as usize) << i;
                     }
-                    if tables[sub][m] {
+                    if table[m] {
                         self.del.push(p as u32);
                     }
                 }
