@@ -188,7 +188,7 @@ fn score_human(bsds: &Bsds, split: &str, ids: &[String], cfg: &Config) -> Result
                         .map(|(_, m)| m)
                         .collect();
                     let gt = GroundTruth::new(&others, cfg.max_dist)?;
-                    total.add(&gt.count_binary(&maps[k], cfg.thin, s));
+                    total.add(&gt.count_binary(&maps[k], cfg, s));
                     n += 1;
                 }
             }

@@ -45,6 +45,9 @@ pub struct Config {
     pub max_dist: f64,
     /// Thin thresholded maps before matching (benchmark: yes, `bwmorph(..., 'thin', inf)`).
     pub thin: bool,
+    /// Maximum-cardinality matching (the default); `false` keeps only the greedy
+    /// nearest-first assignment, to measure how sensitive the scores are to the assignment.
+    pub maximum_matching: bool,
 }
 
 impl Default for Config {
@@ -53,6 +56,7 @@ impl Default for Config {
             thresholds: 99,
             max_dist: 0.0075,
             thin: true,
+            maximum_matching: true,
         }
     }
 }
@@ -189,7 +193,7 @@ impl GroundTruth {
     }
 
     /// Counts for a detection given as its list of (thinned) pixel indices.
-    fn count_pixels(&self, det: &[u32], s: &mut Scratch) -> Counts {
+    fn count_pixels(&self, det: &[u32], maximum: bool, s: &mut Scratch) -> Counts {
         let (w, h) = (self.width as i32, self.height as i32);
         s.matched.clear();
         s.matched.resize(det.len(), false);
@@ -217,7 +221,11 @@ impl GroundTruth {
                     }));
                 s.left.push(i as u32);
             }
-            c.cnt_r += s.matcher.solve() as u64;
+            c.cnt_r += if maximum {
+                s.matcher.solve()
+            } else {
+                s.matcher.solve_greedy()
+            } as u64;
             for (j, &i) in s.left.iter().enumerate() {
                 if s.matcher.is_matched(j) {
                     s.matched[i as usize] = true;
@@ -228,8 +236,9 @@ impl GroundTruth {
         c
     }
 
-    /// Counts for a binary detection map (thinned first if `thin`).
-    pub fn count_binary(&self, det: &BoolMap, thin: bool, s: &mut Scratch) -> Counts {
+    /// Counts for a binary detection map (thinned first if `cfg.thin`; the thresholds of
+    /// `cfg` play no part).
+    pub fn count_binary(&self, det: &BoolMap, cfg: &Config, s: &mut Scratch) -> Counts {
         assert_eq!(
             (det.width as usize, det.height as usize),
             self.size(),
@@ -237,11 +246,11 @@ impl GroundTruth {
         );
         s.map.clear();
         s.map.extend_from_slice(&det.data);
-        self.count_map(thin, s)
+        self.count_map(cfg, s)
     }
 
-    fn count_map(&self, thin: bool, s: &mut Scratch) -> Counts {
-        if thin {
+    fn count_map(&self, cfg: &Config, s: &mut Scratch) -> Counts {
+        if cfg.thin {
             s.thinner.thin(&mut s.map, self.width, self.height);
         }
         s.det.clear();
@@ -253,7 +262,7 @@ impl GroundTruth {
                 .map(|(p, _)| p as u32),
         );
         let det = std::mem::take(&mut s.det);
-        let c = self.count_pixels(&det, s);
+        let c = self.count_pixels(&det, cfg.maximum_matching, s);
         s.det = det;
         c
     }
@@ -285,7 +294,7 @@ impl GroundTruth {
                 continue;
             }
             prev_on = on;
-            let c = self.count_map(cfg.thin, s);
+            let c = self.count_map(cfg, s);
             out.push(c);
         }
         out
@@ -494,7 +503,7 @@ mod tests {
         let mut s = Scratch::new();
         let g = GroundTruth::new(&[&gt], 0.05).unwrap(); // 2.5 px
         for (dy, want) in [(0, 30), (2, 30), (3, 0)] {
-            let got = g.count_binary(&line_at(10 + dy, 5, 35), true, &mut s);
+            let got = g.count_binary(&line_at(10 + dy, 5, 35), &Config::default(), &mut s);
             assert_eq!(got, c(want, 30, want, 30), "shift {dy}");
         }
     }
@@ -506,7 +515,17 @@ mod tests {
         let det = map(&["......", ".###..", ".###..", ".###..", "......"]);
         let g = GroundTruth::new(&[&gt], 0.5).unwrap(); // diagonal 7.8: 3.9 px
         let mut s = Scratch::new();
-        assert_eq!(g.count_binary(&det, false, &mut s), c(1, 1, 1, 9));
+        assert_eq!(
+            g.count_binary(
+                &det,
+                &Config {
+                    thin: false,
+                    ..Config::default()
+                },
+                &mut s
+            ),
+            c(1, 1, 1, 9)
+        );
     }
 
     #[test]
@@ -525,7 +544,10 @@ mod tests {
         let g = GroundTruth::new(&[&a, &b, &both], 0.05).unwrap();
         let mut s = Scratch::new();
         // Recall: 10 + 10 + 20 of 40 GT pixels; precision: all 20 detections matched.
-        assert_eq!(g.count_binary(&det, true, &mut s), c(40, 40, 20, 20));
+        assert_eq!(
+            g.count_binary(&det, &Config::default(), &mut s),
+            c(40, 40, 20, 20)
+        );
     }
 
     #[test]
@@ -585,5 +607,62 @@ mod tests {
         let s = summarize(&t, &[vec![c(5, 10, 5, 10)]]);
         assert_eq!(s.ap, 0.0);
         assert_eq!(s.ods.f, 0.5);
+    }
+
+    /// How much the assignment matters: maximum matching against greedy nearest-first on the
+    /// BSDS500 test split, for the human figure and the gradient baseline. Slow (about a
+    /// minute in release on 2 cores) and needs the data, so run by hand:
+    /// `cargo test --release -p tod-host -- --ignored --nocapture assignment_sensitivity`.
+    #[test]
+    #[ignore]
+    fn assignment_sensitivity() {
+        use crate::dataset::bsds::Bsds;
+        use rayon::prelude::*;
+        let data = std::env::var("TOD_DATA").unwrap_or_else(|_| {
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data").to_string()
+        });
+        let bsds = Bsds::open(&std::path::Path::new(&data).join("bsds500")).unwrap();
+        let ids = bsds.ids("test").unwrap();
+        for maximum_matching in [true, false] {
+            let cfg = Config {
+                maximum_matching,
+                ..Config::default()
+            };
+            let (human, grad): (Vec<Counts>, Vec<Vec<Counts>>) = ids
+                .par_iter()
+                .map_init(Scratch::new, |s, id| {
+                    let maps = bsds.boundaries("test", id).unwrap();
+                    let mut h = Counts::default();
+                    for k in 0..maps.len() {
+                        let others: Vec<&BoolMap> = maps
+                            .iter()
+                            .enumerate()
+                            .filter(|&(j, _)| j != k)
+                            .map(|(_, m)| m)
+                            .collect();
+                        let gt = GroundTruth::new(&others, cfg.max_dist).unwrap();
+                        h.add(&gt.count_binary(&maps[k], &cfg, s));
+                    }
+                    let img = bsds.load_image("test", id).unwrap();
+                    let e = crate::cmd::edges_baseline::gradient_edges(&img, 2.0);
+                    let refs: Vec<&BoolMap> = maps.iter().collect();
+                    let gt = GroundTruth::new(&refs, cfg.max_dist).unwrap();
+                    (h, gt.count_edges(e.as_raw(), 65535, &cfg, s))
+                })
+                .unzip();
+            let mut ht = Counts::default();
+            human.iter().for_each(|c| ht.add(c));
+            let g = summarize(&cfg.threshold_values(), &grad);
+            println!(
+                "maximum_matching={maximum_matching}: human F {:.4} (P {:.4} R {:.4}); \
+                 gradient ODS {:.4} OIS {:.4} AP {:.4}",
+                ht.f(),
+                ht.precision(),
+                ht.recall(),
+                g.ods.f,
+                g.ois.f,
+                g.ap
+            );
+        }
     }
 }

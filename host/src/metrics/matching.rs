@@ -70,13 +70,14 @@ impl Matcher {
         self.match_l[i] != NONE
     }
 
-    /// Computes a maximum matching and returns its size.
-    pub fn solve(&mut self) -> usize {
+    /// Only the greedy start of [`Matcher::solve`]: left nodes in order each take their first
+    /// free neighbour (the nearest). Not maximum; kept to measure how much the choice of
+    /// assignment moves the benchmark.
+    pub fn solve_greedy(&mut self) -> usize {
         let n = self.n_left();
         self.match_l.clear();
         self.match_l.resize(n, NONE);
         let mut size = 0;
-        // Greedy start: each left node takes its first free neighbour (the nearest one).
         for u in 0..n {
             for k in self.start[u]..self.start[u + 1] {
                 let v = self.adj[k as usize] as usize;
@@ -88,6 +89,13 @@ impl Matcher {
                 }
             }
         }
+        size
+    }
+
+    /// Computes a maximum matching and returns its size.
+    pub fn solve(&mut self) -> usize {
+        let n = self.n_left();
+        let mut size = self.solve_greedy();
         self.dist.resize(n, 0);
         self.it.resize(n, 0);
         while self.bfs() {
