@@ -214,4 +214,55 @@ mod tests {
         assert_eq!(m.solve(), n as usize);
         assert!(!m.is_matched(n as usize));
     }
+
+    /// Kuhn's augmenting-path algorithm: the textbook maximum matching to compare with.
+    fn kuhn(adj: &[Vec<u32>], n_right: usize) -> usize {
+        fn try_kuhn(u: usize, adj: &[Vec<u32>], seen: &mut [bool], mr: &mut [usize]) -> bool {
+            for &v in &adj[u] {
+                let v = v as usize;
+                if !seen[v] {
+                    seen[v] = true;
+                    if mr[v] == usize::MAX || try_kuhn(mr[v], adj, seen, mr) {
+                        mr[v] = u;
+                        return true;
+                    }
+                }
+            }
+            false
+        }
+        let mut mr = vec![usize::MAX; n_right];
+        (0..adj.len())
+            .filter(|&u| try_kuhn(u, adj, &mut vec![false; n_right], &mut mr))
+            .count()
+    }
+
+    #[test]
+    fn hopcroft_karp_agrees_with_kuhn_on_random_graphs() {
+        let mut state = 99u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as u32
+        };
+        let mut m = Matcher::new();
+        for _ in 0..300 {
+            let (nl, nr) = (1 + next() as usize % 40, 1 + next() as usize % 40);
+            let deg = next() % 5;
+            let adj: Vec<Vec<u32>> = (0..nl)
+                .map(|_| {
+                    (0..next() % (deg + 1))
+                        .map(|_| next() % nr as u32)
+                        .collect()
+                })
+                .collect();
+            m.clear(nr);
+            for a in &adj {
+                m.push_left(a.iter().copied());
+            }
+            let size = m.solve();
+            assert_eq!(size, kuhn(&adj, nr));
+            assert_eq!((0..nl).filter(|&i| m.is_matched(i)).count(), size);
+        }
+    }
 }

@@ -336,4 +336,68 @@ mod tests {
         assert_eq!(topology(&m, w, h).0, 1, "{out}");
         assert!(m.iter().filter(|&&b| b).count() <= 7, "{out}");
     }
+
+    /// The same two subiterations applied to every pixel until nothing changes: the
+    /// definition, without the candidate lists.
+    fn thin_by_definition(map: &mut [bool], w: usize, h: usize) {
+        let get = |m: &[bool], x: isize, y: isize| {
+            x >= 0 && y >= 0 && x < w as isize && y < h as isize && m[y as usize * w + x as usize]
+        };
+        let nb = [
+            (1, 0),
+            (1, -1),
+            (0, -1),
+            (-1, -1),
+            (-1, 0),
+            (-1, 1),
+            (0, 1),
+            (1, 1),
+        ];
+        loop {
+            let mut changed = false;
+            for table in tables() {
+                let before = map.to_vec();
+                for y in 0..h as isize {
+                    for x in 0..w as isize {
+                        if !get(&before, x, y) {
+                            continue;
+                        }
+                        let mut m = 0;
+                        for (i, &(dx, dy)) in nb.iter().enumerate() {
+                            m |= usize::from(get(&before, x + dx, y + dy)) << i;
+                        }
+                        if table[m] {
+                            map[y as usize * w + x as usize] = false;
+                            changed = true;
+                        }
+                    }
+                }
+            }
+            if !changed {
+                return;
+            }
+        }
+    }
+
+    #[test]
+    fn candidate_lists_give_the_same_result_as_the_definition() {
+        let mut state = 12345u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as u32
+        };
+        let mut thinner = Thinner::new();
+        for case in 0..200 {
+            let (w, h) = (3 + next() as usize % 30, 3 + next() as usize % 30);
+            // Blobs of varying density, thresholded smooth-ish noise.
+            let density = next() % 100;
+            let mut m: Vec<bool> = (0..w * h).map(|_| next() % 100 < density).collect();
+            let mut want = m.clone();
+            thin_by_definition(&mut want, w, h);
+            thinner.thin(&mut m, w, h);
+            assert_eq!(m, want, "case {case} ({w}x{h})");
+        }
+    }
 }
