@@ -62,7 +62,7 @@ pub struct Report {
     pub thresholds: usize,
     /// ODS F (interpolated along the PR curve).
     pub ods: f64,
-    /// Threshold, precision and recall at the ODS point.
+    /// Threshold at the ODS point (interpolated between thresholds).
     pub ods_threshold: f64,
     /// Precision at the ODS point.
     pub ods_precision: f64,
@@ -304,7 +304,7 @@ fn plot(path: &Path, r: &Report) -> Result<()> {
         // One operating point: a small cross.
         let d = 0.01;
         series.push(Series {
-            label: format!("F {:.3}", r.ods),
+            label: "operating point".into(),
             points: vec![
                 (x - d, y - d),
                 (x + d, y + d),
