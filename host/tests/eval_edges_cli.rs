@@ -243,17 +243,19 @@ fn bad_inputs_are_named() {
 
 /// One real BSDS500 test image (`TOD_DATA`, default `../shared/data` from the repository
 /// root): the agreement of its annotators, which the benchmark puts near 0.8 over the whole
-/// test split; per image it varies, so the range is loose. Skipped if the data is absent.
+/// test split; per image it varies, so the range is loose. The data must be present: a missing folder fails
+/// the test rather than skipping it.
 #[test]
 fn human_agreement_on_a_real_image() {
     let data = std::env::var("TOD_DATA")
         .map(PathBuf::from)
         .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"));
     let root = data.join("bsds500");
-    if !root.join("images/test/100007.jpg").is_file() {
-        eprintln!("skipped: no BSDS500 at {}", root.display());
-        return;
-    }
+    assert!(
+        root.join("images/test/100007.jpg").is_file(),
+        "BSDS500 not found at {}: the project's data lives in ../shared/data (set TOD_DATA)",
+        root.display()
+    );
     // A one-image split made of links to the real files.
     let dir = temp("real");
     for d in ["images", "boundaries", "segmentation"] {
