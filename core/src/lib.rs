@@ -23,6 +23,7 @@ pub mod arena;
 pub mod bundle;
 pub mod channels;
 pub mod crc32;
+pub mod edge_forest;
 pub mod error;
 pub mod image;
 pub mod rect;

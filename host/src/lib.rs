@@ -7,6 +7,7 @@
 pub mod bundle;
 pub mod cmd;
 pub mod dataset;
+pub mod edges;
 pub mod imageio;
 pub mod metrics;
 pub mod output;
