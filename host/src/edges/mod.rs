@@ -1,4 +1,6 @@
-//! The structured edge forest on the host: the model as plain data ([`model`]), its encoding
-//! into a bundle's `EDGF` section, and training.
+//! The structured edge forest on the host: the model as plain data ([`model`]), the frame
+//! padding shared by training and detection ([`pad`]), and training ([`train`]).
 
 pub mod model;
+pub mod pad;
+pub mod train;
