@@ -21,6 +21,8 @@ enum Command {
     EvalEdges(cmd::eval_edges::Args),
     /// Write gradient-magnitude edge maps of a BSDS500 split (a baseline for eval-edges).
     EdgesBaseline(cmd::edges_baseline::Args),
+    /// Train the structured edge forest on BSDS500 and/or road scenes into a model bundle.
+    TrainEdges(cmd::train_edges::Args),
 }
 
 fn main() {
@@ -30,6 +32,7 @@ fn main() {
         Command::Eval(a) => cmd::eval::run(a),
         Command::EvalEdges(a) => cmd::eval_edges::run(a),
         Command::EdgesBaseline(a) => cmd::edges_baseline::run(a),
+        Command::TrainEdges(a) => cmd::train_edges::run(a),
     };
     if let Err(e) = result {
         // One line: the cause chain joined by ": ".

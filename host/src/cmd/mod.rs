@@ -4,3 +4,4 @@ pub mod edges_baseline;
 pub mod eval;
 pub mod eval_edges;
 pub mod synth;
+pub mod train_edges;

@@ -407,4 +407,4 @@ pub fn encode(forest: &EdgeForest) -> Result<Vec<u8>> {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -72,9 +72,11 @@ pub fn near_boundary(seg: &Segmentation, radius: usize) -> Vec<bool> {
     near
 }
 
-/// The even-grid window corners (`oy`, `ox`) of a segmentation split into positives and
-/// negatives, in raster order.
-pub fn candidates(seg: &Segmentation, radius: usize) -> (Vec<(u32, u32)>, Vec<(u32, u32)>) {
+/// Window corners (`oy`, `ox`) in raster order.
+pub type Corners = Vec<(u32, u32)>;
+
+/// The even-grid window corners of a segmentation split into positives and negatives.
+pub fn candidates(seg: &Segmentation, radius: usize) -> (Corners, Corners) {
     let (mut pos, mut neg) = (Vec::new(), Vec::new());
     if seg.width < G || seg.height < G {
         return (pos, neg);

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 /// A folder with `n` 64x48 images in split `train`: a bright rectangle (different per image)
 /// on a dark gradient, two annotators (the rectangle; the rectangle split in two).
-fn tiny_bsds(tag: &str, n: u32) -> PathBuf {
+pub(crate) fn tiny_bsds(tag: &str, n: u32) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("tod-train-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     for d in [IMAGE_DIR, BOUNDARY_DIR, SEGMENTATION_DIR] {
