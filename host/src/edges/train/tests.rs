@@ -198,3 +198,56 @@ fn config_reads_from_toml_with_defaults() {
     assert_eq!(TrainConfig::default().node_features(), 43);
     assert!(toml::from_str::<TrainConfig>("tress = 2").is_err());
 }
+
+#[test]
+fn lost_and_found_frames_train_with_label_instance_regions() {
+    use crate::dataset::layout::{frame_name, GT_DIR, IMAGE_DIR as LAF_IMAGES};
+    let dir = std::env::temp_dir().join(format!("tod-train-laf-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let scene = "01_Test_Scene";
+    for d in [LAF_IMAGES, GT_DIR] {
+        std::fs::create_dir_all(dir.join(d).join("train").join(scene)).unwrap();
+    }
+    let ds = laf::Dataset::open(&dir).unwrap();
+    let e = format!("{:#}", Source::laf(&ds, "train").unwrap_err());
+    assert!(e.contains("no frame"), "{e}");
+    // Top: ignore (0); bottom: road (1); two obstacles of class 2, instances 1 and 2, that
+    // touch: they stay two segments.
+    let label = |x: u32, y: u32| match (y < 20, (20..40).contains(&x) && (28..40).contains(&y)) {
+        (true, _) => 0u8,
+        (false, true) => 2,
+        _ => 1,
+    };
+    let instance = |x: u32, y: u32| u16::from(label(x, y) == 2) * (1 + u16::from(x >= 30));
+    let paths = FramePaths::new(&dir, "train", scene, &frame_name(scene, 0, 1));
+    RgbImage::from_fn(64, 48, |x, y| {
+        image::Rgb([label(x, y) * 90, (instance(x, y) * 70) as u8, (x + y) as u8])
+    })
+    .save(&paths.image)
+    .unwrap();
+    image::GrayImage::from_fn(64, 48, |x, y| Luma([label(x, y)]))
+        .save(&paths.labels)
+        .unwrap();
+    Gray16Image::from_fn(64, 48, |x, y| Luma([instance(x, y)]))
+        .save(&paths.instances)
+        .unwrap();
+    let sources = Source::laf(&ds, "train").unwrap();
+    let (_, segs) = sources[0].load().unwrap();
+    assert_eq!(segs.len(), 1);
+    let mut ids = segs[0].ids.clone();
+    ids.sort_unstable();
+    ids.dedup();
+    assert_eq!(ids, [0, 1, 2, 3]);
+    let cfg = TrainConfig {
+        trees: 1,
+        trees_per_location: 1,
+        positives: 50,
+        negatives: 50,
+        ..TrainConfig::default()
+    };
+    let (forest, stats) = train(&sources, &cfg, &()).unwrap();
+    assert_eq!(stats.positives, [50]);
+    assert!(stats.negatives[0] > 0);
+    assert!(!forest.leaves.is_empty());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
