@@ -9,20 +9,54 @@
 //! edge bands.
 
 use super::labels::{discretise, edge_bands, random_pairs, segments, Label};
+use super::sample::Chunk;
 use crate::edges::model::{Leaf, Node};
 use crate::rng::Rng;
 
-/// The training samples of one tree.
+/// The training samples of one tree, kept in the per-image chunks they were sampled into
+/// (no copy: the samples are most of training's memory).
 #[derive(Clone, Debug, Default)]
 pub struct TreeData {
     /// The tree's feature ids, ascending.
     pub fids: Vec<u32>,
-    /// Samples.
-    pub n: usize,
-    /// Feature values, feature-major: value of tree feature `k` for sample `i` at `k · n + i`.
-    pub values: Vec<i32>,
-    /// Structured label of each sample.
-    pub labels: Vec<Label>,
+    /// Per-image samples, feature values sample-major (`fids.len()` per sample).
+    parts: Vec<Chunk>,
+    /// Chunk and row of each sample.
+    index: Vec<(u32, u32)>,
+}
+
+impl TreeData {
+    /// The samples of `parts`, numbered in order.
+    pub fn new(fids: Vec<u32>, parts: Vec<Chunk>) -> Self {
+        let index = parts
+            .iter()
+            .enumerate()
+            .flat_map(|(c, p)| (0..p.labels.len() as u32).map(move |r| (c as u32, r)))
+            .collect();
+        Self { fids, parts, index }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.index.is_empty()
+    }
+
+    /// Value of tree feature `k` (an index into `fids`) for sample `i`.
+    pub fn value(&self, i: u32, k: usize) -> i32 {
+        let (c, r) = self.index[i as usize];
+        self.parts[c as usize].values[r as usize * self.fids.len() + k]
+    }
+
+    /// Structured label of sample `i`.
+    pub fn label(&self, i: u32) -> &Label {
+        let (c, r) = self.index[i as usize];
+        &self.parts[c as usize].labels[r as usize]
+    }
 }
 
 /// Growth parameters.
@@ -113,13 +147,13 @@ pub fn grow_tree(data: &TreeData, p: &GrowParams, rng: &mut Rng) -> (Vec<Node>, 
     let f = data.fids.len();
     let mut order: Vec<u32> = (0..f as u32).collect();
     let mut nodes = vec![Node::Leaf(0)];
-    let mut members: Vec<Vec<u32>> = vec![(0..data.n as u32).collect()];
+    let mut members: Vec<Vec<u32>> = vec![(0..data.len() as u32).collect()];
     let mut depth = vec![0usize];
     let mut leaves = Vec::new();
     let mut k = 0;
     while k < nodes.len() {
         let ids = std::mem::take(&mut members[k]);
-        let labels: Vec<&Label> = ids.iter().map(|&i| &data.labels[i as usize]).collect();
+        let labels: Vec<&Label> = ids.iter().map(|&i| data.label(i)).collect();
         let pairs = random_pairs(p.label_pairs, rng);
         let d = discretise(&labels, &pairs);
         let pure = d.uniform || d.classes.iter().all(|&c| c == d.classes[0]);
@@ -132,12 +166,11 @@ pub fn grow_tree(data: &TreeData, p: &GrowParams, rng: &mut Rng) -> (Vec<Node>, 
             let mut best: Option<(u32, Threshold)> = None;
             let mut vc = Vec::with_capacity(n);
             for fk in choose(p.split_features, &mut order, rng) {
-                let col = &data.values[fk as usize * data.n..(fk as usize + 1) * data.n];
                 vc.clear();
                 vc.extend(
                     ids.iter()
                         .zip(&d.classes)
-                        .map(|(&i, &c)| (col[i as usize], c)),
+                        .map(|(&i, &c)| (data.value(i, fk as usize), c)),
                 );
                 if let Some(t) = best_threshold(&mut vc) {
                     if best.is_none_or(|(_, b)| t.impurity < b.impurity) {
@@ -156,9 +189,9 @@ pub fn grow_tree(data: &TreeData, p: &GrowParams, rng: &mut Rng) -> (Vec<Node>, 
         }
         match split {
             Some((fk, threshold)) => {
-                let col = &data.values[fk as usize * data.n..(fk as usize + 1) * data.n];
-                let (l, r): (Vec<u32>, Vec<u32>) =
-                    ids.iter().partition(|&&i| col[i as usize] < threshold);
+                let (l, r): (Vec<u32>, Vec<u32>) = ids
+                    .iter()
+                    .partition(|&&i| data.value(i, fk as usize) < threshold);
                 nodes[k] = Node::Split {
                     feature: data.fids[fk as usize],
                     threshold,

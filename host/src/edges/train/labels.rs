@@ -93,13 +93,10 @@ pub fn discretise(labels: &[&Label], pairs: &[(u8, u8)]) -> Discrete {
     }
     let mean: Vec<f64> = count.iter().map(|&c| c as f64 / n.max(1) as f64).collect();
     let uniform = count.iter().all(|&c| c == 0 || c == n);
-    let bits = |i: usize| {
-        let row = &z[i * words..(i + 1) * words];
-        (0..d).filter(move |&j| row[j / 64] >> (j % 64) & 1 == 1)
-    };
+    let row = |i: usize| &z[i * words..(i + 1) * words];
     // |zc_i|² - Σ m² = Σ_{z_ij = 1} (1 - 2 m_j): the distance to the mean up to a constant.
     let score: Vec<f64> = (0..n)
-        .map(|i| bits(i).map(|j| 1.0 - 2.0 * mean[j]).sum())
+        .map(|i| sum_bits(row(i), |j| 1.0 - 2.0 * mean[j]))
         .collect();
     let argmin = (0..n).fold(0, |b, i| if score[i] < score[b] { i } else { b });
     if uniform || n < 2 {
@@ -112,13 +109,13 @@ pub fn discretise(labels: &[&Label], pairs: &[(u8, u8)]) -> Discrete {
     // Power iteration on Zcᵀ Zc, started from the code farthest from the mean.
     let far = (0..n).fold(0, |b, i| if score[i] > score[b] { i } else { b });
     let mut v: Vec<f64> = (0..d)
-        .map(|j| f64::from(u8::from(bits(far).any(|k| k == j))) - mean[j])
+        .map(|j| f64::from(u8::from(row(far)[j / 64] >> (j % 64) & 1 == 1)) - mean[j])
         .collect();
     normalise(&mut v);
     let project = |v: &[f64]| -> Vec<f64> {
         let mv: f64 = mean.iter().zip(v).map(|(m, x)| m * x).sum();
         (0..n)
-            .map(|i| bits(i).map(|j| v[j]).sum::<f64>() - mv)
+            .map(|i| sum_bits(row(i), |j| v[j]) - mv)
             .collect()
     };
     for _ in 0..PCA_MAX_ITERATIONS {
@@ -126,9 +123,7 @@ pub fn discretise(labels: &[&Label], pairs: &[(u8, u8)]) -> Discrete {
         let su: f64 = u.iter().sum();
         let mut w: Vec<f64> = mean.iter().map(|m| -m * su).collect();
         for (i, ui) in u.iter().enumerate() {
-            for j in bits(i) {
-                w[j] += ui;
-            }
+            for_bits(row(i), |j| w[j] += ui);
         }
         if !normalise(&mut w) {
             break;
@@ -153,6 +148,24 @@ pub fn discretise(labels: &[&Label], pairs: &[(u8, u8)]) -> Discrete {
         representative: argmin,
         uniform: false,
     }
+}
+
+/// Calls `f` with the index of every set bit of `row`, ascending.
+fn for_bits(row: &[u64], mut f: impl FnMut(usize)) {
+    for (k, &word) in row.iter().enumerate() {
+        let mut b = word;
+        while b != 0 {
+            f(k * 64 + b.trailing_zeros() as usize);
+            b &= b - 1;
+        }
+    }
+}
+
+/// Σ `f(j)` over the set bits `j` of `row`, summed in ascending order.
+fn sum_bits(row: &[u64], f: impl Fn(usize) -> f64) -> f64 {
+    let mut s = -0.0;
+    for_bits(row, |j| s += f(j));
+    s
 }
 
 /// Scales `v` to unit length; false (and `v` unchanged) when it is zero.

@@ -319,7 +319,7 @@ pub fn train(
         })
         .collect::<Result<_>>()?;
 
-    // Per tree, the images' samples concatenated in image order, stored feature-major.
+    // Per tree, the images' samples in image order.
     let mut stats = TrainStats {
         images: n_img,
         ..TrainStats::default()
@@ -331,34 +331,17 @@ pub fn train(
             .iter_mut()
             .map(|c| std::mem::take(&mut c[t]))
             .collect();
-        let n: usize = parts.iter().map(|c| c.labels.len()).sum();
-        if n == 0 {
-            bail!("no training samples (images smaller than 16x16?)");
-        }
         stats
             .positives
             .push(parts.iter().map(|c| c.positives).sum());
         stats
             .negatives
             .push(parts.iter().map(|c| c.negatives).sum());
-        let mut values = vec![0i32; f * n];
-        let mut labels = Vec::with_capacity(n);
-        let mut i = 0;
-        for c in parts {
-            for (s, row) in c.values.chunks_exact(f).enumerate() {
-                for (k, &v) in row.iter().enumerate() {
-                    values[k * n + i + s] = v;
-                }
-            }
-            i += c.labels.len();
-            labels.extend(c.labels);
+        let data = TreeData::new(fids.clone(), parts);
+        if data.is_empty() {
+            bail!("no training samples (images smaller than 16x16?)");
         }
-        datas.push(TreeData {
-            fids: fids.clone(),
-            n,
-            values,
-            labels,
-        });
+        datas.push(data);
     }
     drop(chunks);
 
