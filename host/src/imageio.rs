@@ -16,9 +16,12 @@ fn open(path: &Path) -> Result<DynamicImage> {
         .with_context(|| format!("{}: cannot open", path.display()))?
         .with_guessed_format()
         .with_context(|| format!("{}: cannot read", path.display()))?;
-    reader
-        .decode()
-        .with_context(|| format!("{}: not a readable image (corrupt or unsupported)", path.display()))
+    reader.decode().with_context(|| {
+        format!(
+            "{}: not a readable image (corrupt or unsupported)",
+            path.display()
+        )
+    })
 }
 
 fn check_size(path: &Path, got: (u32, u32), want: Option<(u32, u32)>) -> Result<()> {

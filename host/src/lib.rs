@@ -11,3 +11,4 @@ pub mod output;
 pub mod plot;
 pub mod progress;
 pub mod rng;
+pub mod synth;

@@ -144,9 +144,16 @@ mod tests {
         let img = image::open(&path).unwrap().into_rgb8();
         assert_eq!(img.dimensions(), (800, 600));
         // Something other than white was drawn (axes, text, the line).
-        let dark = img.pixels().filter(|p| p.0.iter().all(|&c| c < 100)).count();
+        let dark = img
+            .pixels()
+            .filter(|p| p.0.iter().all(|&c| c < 100))
+            .count();
         assert!(dark > 1000, "only {dark} dark pixels");
-        let log = Chart { log_x: true, x_range: (1.0, 1000.0), ..chart };
+        let log = Chart {
+            log_x: true,
+            x_range: (1.0, 1000.0),
+            ..chart
+        };
         line_chart(&dir.join("log.png"), &log, &[s]).unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -37,7 +37,9 @@ impl Rng {
 
     /// The independent stream number `index` of `seed` (e.g. frame 17 of benchmark seed 42).
     pub fn stream(seed: u64, index: u64) -> Self {
-        Self::new(mix64(seed ^ mix64(index.wrapping_add(0xD1B5_4A32_D192_ED03))))
+        Self::new(mix64(
+            seed ^ mix64(index.wrapping_add(0xD1B5_4A32_D192_ED03)),
+        ))
     }
 
     /// A child generator for a named sub-task, leaving this one's stream unchanged in length

@@ -86,7 +86,9 @@ pub fn frame_name(scene: &str, seq: u32, frame: u32) -> String {
 
 /// The frame name of an image file name, or `None` if it is not a `_leftImg8bit.png` file.
 pub fn frame_name_of_image(file_name: &str) -> Option<&str> {
-    file_name.strip_suffix(IMAGE_SUFFIX).filter(|s| !s.is_empty())
+    file_name
+        .strip_suffix(IMAGE_SUFFIX)
+        .filter(|s| !s.is_empty())
 }
 
 #[cfg(test)]
@@ -102,7 +104,9 @@ mod tests {
             p.image,
             Path::new("/d/leftImg8bit/test/04_Maurener_Weg_8/04_Maurener_Weg_8_000002_000140_leftImg8bit.png")
         );
-        assert!(p.labels.ends_with("04_Maurener_Weg_8_000002_000140_gtCoarse_labelIds.png"));
+        assert!(p
+            .labels
+            .ends_with("04_Maurener_Weg_8_000002_000140_gtCoarse_labelIds.png"));
         let file = p.image.file_name().unwrap().to_str().unwrap();
         assert_eq!(frame_name_of_image(file), Some(name.as_str()));
         assert_eq!(frame_name_of_image("x.png"), None);
