@@ -91,7 +91,9 @@ pub fn band(x: f32, centre: f32, half: f32, fp: f32) -> f32 {
 #[inline]
 pub fn square_wave(x: f32, period: f32, on: f32, fp: f32) -> f32 {
     let mean = on / period;
-    let k = (fp / period).clamp(0.0, 1.0);
+    // The exact box filter of a few periods is close to the mean; blend to it from half a
+    // period of footprint on.
+    let k = ((fp / period - 0.5) * 2.0).clamp(0.0, 1.0);
     if k >= 1.0 {
         return mean;
     }

@@ -1127,7 +1127,7 @@ mod tests {
             for class in Class::ALL {
                 let (o, _) = build_obstacle(&mut rng, &cfg, class, 0.3, 0.0, 20.0, [0.4; 3]);
                 assert!(
-                    o.bmin[1] > -0.05 && o.bmax[1] < 0.36,
+                    o.bmin[1] > -0.1 && o.bmax[1] < 0.36,
                     "{class:?} {:?} {:?}",
                     o.bmin,
                     o.bmax

@@ -1,0 +1,33 @@
+//! Puts a synthetic frame beside a real road frame of the same size, for docs/synth-vs-real.png.
+//!
+//! `cargo run --release --example synth_vs_real -- REAL.jpg OUT.png [SEED] [FRAME]`
+
+use anyhow::{bail, Context, Result};
+use tod_host::synth::config::SynthConfig;
+use tod_host::synth::{render_frame, write_png_fast, FrameId, Split};
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.len() < 2 {
+        bail!("usage: synth_vs_real REAL_IMAGE OUT.png [SEED] [FRAME]");
+    }
+    let real = tod_host::imageio::read_rgb8(std::path::Path::new(&args[0]), None)?;
+    let seed: u64 = args.get(2).map_or(Ok(1), |s| s.parse()).context("SEED")?;
+    let index: u64 = args.get(3).map_or(Ok(0), |s| s.parse()).context("FRAME")?;
+    let (w, h) = real.dimensions();
+    let frame = render_frame(
+        &SynthConfig::default(),
+        w,
+        h,
+        seed,
+        FrameId {
+            split: Split::Train,
+            index,
+        },
+    );
+    let synth = image::RgbImage::from_raw(w, h, frame.rgb).context("frame size")?;
+    let mut out = image::RgbImage::new(2 * w + 8, h);
+    image::imageops::replace(&mut out, &synth, 0, 0);
+    image::imageops::replace(&mut out, &real, i64::from(w + 8), 0);
+    write_png_fast(std::path::Path::new(&args[1]), &out)
+}
