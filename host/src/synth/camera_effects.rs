@@ -30,6 +30,9 @@ impl Exposure {
         for c in &mut gain {
             *c = (g * (1.0 + rng.normal() * cfg.white_balance_jitter).clamp(0.7, 1.3)) as f32;
         }
+        for (c, cast) in gain.iter_mut().zip(cfg.colour_cast) {
+            *c *= cast as f32;
+        }
         Self {
             gain,
             seed: rng.next_u64() as u32,
@@ -80,13 +83,19 @@ pub fn apply(
     let vig = cfg.vignetting as f32;
     let nd = cfg.noise_dark as f32;
     let ns = cfg.noise_signal as f32;
+    let sat = cfg.saturation as f32;
+    let black = cfg.black_level as f32;
     for y in 0..h {
         let dy = y as f32 + 0.5 - cy;
         for x in 0..w {
             let dx = x as f32 + 0.5 - cx;
             let r2 = (dx * dx + dy * dy) * inv_r2;
             let v = 1.0 - vig * r2 * (1.0 - 0.3 * r2);
-            let p = img[y * w + x];
+            let mut p = img[y * w + x];
+            let luma = 0.3 * p[0] + 0.55 * p[1] + 0.15 * p[2];
+            for c in &mut p {
+                *c = black + (luma + (*c - luma) * sat) * (1.0 - black);
+            }
             let hsh = hash2(x as i32, y as i32, exp.seed);
             for k in 0..3 {
                 let s = (p[k] * exp.gain[k] * v).max(0.0);

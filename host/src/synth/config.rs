@@ -195,6 +195,12 @@ pub struct EffectsConfig {
     pub white_balance_jitter: f64,
     /// Brightness loss at the image corners.
     pub vignetting: f64,
+    /// Colour saturation after the sensor (1 = as rendered; automotive cameras are muted).
+    pub saturation: f64,
+    /// Black level lift (haze, flare, sensor offset).
+    pub black_level: f64,
+    /// Mean white-balance gains (R, G, B): the Lost and Found camera renders slightly green.
+    pub colour_cast: [f64; 3],
 }
 
 impl Default for SynthConfig {
@@ -240,7 +246,7 @@ impl Default for RoadConfig {
             edge_line_prob: 0.4,
             dash_length_m: 3.0,
             dash_gap_m: 6.0,
-            line_width_m: 0.12,
+            line_width_m: 0.15,
             marking_wear: 0.3,
             zebra_prob: 0.2,
             manholes_max: 3,
@@ -314,6 +320,9 @@ impl Default for EffectsConfig {
             exposure_jitter_stops: 0.2,
             white_balance_jitter: 0.03,
             vignetting: 0.25,
+            saturation: 0.75,
+            black_level: 0.04,
+            colour_cast: [0.97, 1.0, 0.92],
         }
     }
 }

@@ -214,7 +214,7 @@ fn road_surface(scene: &Scene, x: f32, z: f32, fpx: f32, fpz: f32, fp: f32) -> [
     let large = fbm(x, z, seed, 12.0, 3, 0.5, fp);
     let mid = fbm(x, z, seed ^ 0x11, 1.2, 3, 0.55, fp);
     let grain = fbm(x, z, seed ^ 0x22, 0.08, 3, 0.7, fp);
-    let mut k = 1.0 + tc * (0.09 * large + 0.05 * mid + 0.11 * grain);
+    let mut k = 1.0 + tc * (0.09 * large + 0.07 * mid + 0.16 * grain);
     // Wheel tracks: slightly darker, polished bands.
     for &t in &scene.tracks {
         let q = (x - t) / 0.4;

@@ -372,8 +372,13 @@ impl Object3D {
                         (ln[1] * 3.0 + ln[2] * 2.0 + 5.0) as f32,
                         seed,
                     );
+                    let fine = noise::value(
+                        (ln[0] * 11.0 + 3.0) as f32,
+                        (ln[1] * 11.0 - ln[2] * 7.0 + 3.0) as f32,
+                        seed ^ 0x3C,
+                    );
                     let facing = -dot(n, normalize(d));
-                    if (facing as f32) < 0.25 + 0.35 * ragged {
+                    if (facing as f32) < 0.25 + 0.3 * ragged + 0.2 * fine {
                         continue;
                     }
                 }
@@ -1025,34 +1030,61 @@ pub fn tree(rng: &mut Rng, x: f64, z: f64) -> Object3D {
     let trunk_r = rng.uniform(0.1, 0.22);
     let crown_r = rng.uniform(1.5, 3.2);
     let green = [
-        rng.uniform(0.12, 0.25) as f32,
-        rng.uniform(0.2, 0.33) as f32,
-        rng.uniform(0.08, 0.15) as f32,
+        rng.uniform(0.16, 0.3) as f32,
+        rng.uniform(0.26, 0.4) as f32,
+        rng.uniform(0.1, 0.18) as f32,
     ];
     let seed = rng.next_u64() as u32;
-    Object3D::new(
-        vec![
-            Prim {
-                shape: Shape::Cylinder {
-                    c: [x, (trunk_h + crown_r) / 2.0, z],
-                    r: trunk_r,
-                    half_len: (trunk_h + crown_r) / 2.0,
-                    lying: false,
-                    yaw: 0.0,
-                },
-                mat: mat([0.22, 0.18, 0.14], Pattern::Speckle(0.2), 0.0),
+    let cy = trunk_h + crown_r * 0.9;
+    let mut prims = vec![
+        Prim {
+            shape: Shape::Cylinder {
+                c: [x, (trunk_h + crown_r) / 2.0, z],
+                r: trunk_r,
+                half_len: (trunk_h + crown_r) / 2.0,
+                lying: false,
+                yaw: 0.0,
             },
-            Prim {
-                shape: Shape::Ellipsoid {
-                    c: [x, trunk_h + crown_r * 0.9, z],
-                    radii: [crown_r, crown_r * rng.uniform(0.9, 1.3), crown_r],
-                    yaw: 0.0,
-                },
-                mat: mat(green, Pattern::Foliage(seed), 0.0),
+            mat: mat([0.2, 0.17, 0.13], Pattern::Speckle(0.2), 0.0),
+        },
+        Prim {
+            shape: Shape::Ellipsoid {
+                c: [x, cy, z],
+                radii: [
+                    crown_r * 0.85,
+                    crown_r * rng.uniform(0.8, 1.1),
+                    crown_r * 0.85,
+                ],
+                yaw: 0.0,
             },
-        ],
-        LABEL_IGNORE,
-    )
+            mat: mat(green, Pattern::Foliage(seed), 0.0),
+        },
+    ];
+    // Lumps around the crown break its outline into clusters of foliage.
+    for k in 0..(3 + rng.below(4)) {
+        let a = rng.uniform(0.0, std::f64::consts::TAU);
+        let el = rng.uniform(-0.4, 0.9);
+        let off = crown_r * rng.uniform(0.45, 0.7);
+        let lr = crown_r * rng.uniform(0.35, 0.6);
+        let shade = rng.uniform(0.8, 1.2) as f32;
+        prims.push(Prim {
+            shape: Shape::Ellipsoid {
+                c: [
+                    x + off * el.cos() * a.cos(),
+                    cy + off * el.sin(),
+                    z + off * el.cos() * a.sin(),
+                ],
+                radii: [lr, lr * rng.uniform(0.7, 1.0), lr],
+                yaw: 0.0,
+            },
+            mat: mat(
+                [green[0] * shade, green[1] * shade, green[2] * shade],
+                Pattern::Foliage(seed.wrapping_add(k as u32 + 1)),
+                0.0,
+            ),
+        });
+    }
+    Object3D::new(prims, LABEL_IGNORE)
 }
 
 #[cfg(test)]

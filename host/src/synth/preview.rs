@@ -53,7 +53,7 @@ pub fn thumbnail(rgb: &[u8], labels: &[u8], instances: &[u16], w: usize, h: usiz
                     c[k] = 0.45 * c[k] + 0.55 * ic[k];
                 }
             } else if free * 2 > f * f {
-                c = [0.7 * c[0], 0.7 * c[1] + 0.3 * 255.0, 0.7 * c[2]];
+                c = [0.8 * c[0], 0.8 * c[1] + 0.2 * 255.0, 0.8 * c[2]];
             }
             inst_t[ty * tw + tx] = inst;
             out.put_pixel(

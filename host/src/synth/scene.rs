@@ -344,11 +344,11 @@ impl Scene {
         } else {
             grey(rng, 0.86, 0.95, 0.01)
         };
-        let treeline = rng.uniform(0.004, 0.03);
+        let treeline = rng.uniform(0.008, 0.05);
         let treeline_colour = [
-            rng.uniform(0.2, 0.3) as f32,
-            rng.uniform(0.25, 0.33) as f32,
-            rng.uniform(0.22, 0.3) as f32,
+            rng.uniform(0.16, 0.26) as f32,
+            rng.uniform(0.24, 0.34) as f32,
+            rng.uniform(0.14, 0.22) as f32,
         ];
 
         // Facades, trees and parked cars along both sides.
