@@ -1,10 +1,13 @@
 //! Puts a synthetic frame beside a real road frame of the same size, for docs/synth-vs-real.png.
 //!
 //! `cargo run --release --example synth_vs_real -- REAL.jpg OUT.png [SEED] [FRAME]`
+//!
+//! Uses the first training frame from FRAME on that shows an obstacle taller than 30 cm nearer than 20 m, so the
+//! comparison has something on the road like the real frame.
 
 use anyhow::{bail, Context, Result};
 use tod_host::synth::config::SynthConfig;
-use tod_host::synth::{render_frame, write_png_fast, FrameId, Split};
+use tod_host::synth::{render_frame, FrameId, Split};
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -15,19 +18,25 @@ fn main() -> Result<()> {
     let seed: u64 = args.get(2).map_or(Ok(1), |s| s.parse()).context("SEED")?;
     let index: u64 = args.get(3).map_or(Ok(0), |s| s.parse()).context("FRAME")?;
     let (w, h) = real.dimensions();
-    let frame = render_frame(
-        &SynthConfig::default(),
-        w,
-        h,
-        seed,
-        FrameId {
-            split: Split::Train,
-            index,
-        },
-    );
+    let cfg = SynthConfig::default();
+    let near = |f: &tod_host::synth::Frame| {
+        f.objects
+            .iter()
+            .any(|o| o.distance_m < 20.0 && o.height_m > 0.3)
+    };
+    let frame = (index..index + 200)
+        .map(|i| {
+            let id = FrameId {
+                split: Split::Train,
+                index: i,
+            };
+            render_frame(&cfg, w, h, seed, id)
+        })
+        .find(near)
+        .context("no frame with a near obstacle")?;
     let synth = image::RgbImage::from_raw(w, h, frame.rgb).context("frame size")?;
     let mut out = image::RgbImage::new(2 * w + 8, h);
     image::imageops::replace(&mut out, &synth, 0, 0);
     image::imageops::replace(&mut out, &real, i64::from(w + 8), 0);
-    write_png_fast(std::path::Path::new(&args[1]), &out)
+    tod_host::imageio::write_png(std::path::Path::new(&args[1]), &out)
 }

@@ -262,11 +262,11 @@ fn road_surface(scene: &Scene, x: f32, z: f32, fpx: f32, fpz: f32, fp: f32) -> [
     if scene.crack_density > 0.0 {
         let area = value(x / 9.0, z / 9.0, seed ^ 0x55);
         if area > 1.0 - 1.4 * scene.crack_density {
-            let n = fbm(x, z, seed ^ 0x66, 1.5, 2, 0.5, fp * 0.25);
+            let n = fbm(x, z, seed ^ 0x66, 1.5, 3, 0.5, fp * 0.25);
             // Noise gradient is about 1.3 / wavelength; convert the crack width to noise units.
             let g = 1.3 / 1.5;
-            let cov = band(n, 0.0, 0.006 * g, fp * g) * band_weight(0.4, fp).max(0.15);
-            c = scale(c, 1.0 - 0.6 * cov);
+            let cov = band(n, 0.0, 0.003 * g, fp * g) * band_weight(0.4, fp).max(0.15);
+            c = scale(c, 1.0 - 0.45 * cov);
         }
     }
     // Manhole covers.

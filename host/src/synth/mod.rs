@@ -616,6 +616,25 @@ pub struct Summary {
     pub thumbnails: Vec<RgbImage>,
 }
 
+/// Job numbers (train frames first, then test) shown on the preview sheet: the first frame
+/// of up to four scenes of each split, topped up with other frames.
+pub fn preview_jobs(cfg: &SynthConfig, train: usize, test: usize) -> Vec<usize> {
+    let fps = cfg.frames_per_scene as usize;
+    let half = preview::MAX_FRAMES / 2;
+    let mut v: Vec<usize> = (0..train).step_by(fps).take(half).collect();
+    v.extend((0..test).step_by(fps).take(half).map(|i| train + i));
+    for j in 0..train + test {
+        if v.len() >= preview::MAX_FRAMES {
+            break;
+        }
+        if !v.contains(&j) {
+            v.push(j);
+        }
+    }
+    v.sort_unstable();
+    v
+}
+
 /// Renders and writes `train` + `test` frames under `root` (which must be prepared), in
 /// parallel over frames, advancing `progress` per frame.
 pub fn write_dataset(
@@ -639,11 +658,8 @@ pub fn write_dataset(
             index,
         }))
         .collect();
-    // The preview shows the first frames of both splits.
-    let preview: Vec<usize> = (0..train.min(preview::MAX_FRAMES / 2))
-        .chain((train..train + test).take(preview::MAX_FRAMES - train.min(preview::MAX_FRAMES / 2)))
-        .take(preview::MAX_FRAMES)
-        .collect();
+    // The preview shows the first frames of different scenes of both splits.
+    let preview = preview_jobs(cfg, train, test);
     let results: Vec<Result<(usize, Option<RgbImage>)>> = jobs
         .par_iter()
         .enumerate()

@@ -753,7 +753,8 @@ pub fn build_obstacle(
                 [0.25, 0.25, 0.25],
             ];
             let col = obstacle_colour(rng, cfg, asphalt, palette);
-            let w = h * rng.uniform(1.5, 3.5);
+            // Flat: wider than high, but a lump rather than a boulder.
+            let w = (h * rng.uniform(1.5, 3.5)).min((h * 1.5).max(1.0));
             let ry = h / 1.7;
             let mut prims = vec![Prim {
                 shape: Shape::Ellipsoid {

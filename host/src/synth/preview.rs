@@ -6,7 +6,7 @@ use image::RgbImage;
 /// Most frames on a sheet.
 pub const MAX_FRAMES: usize = 8;
 /// Width of one thumbnail on the sheet.
-pub const THUMB_WIDTH: u32 = 512;
+pub const THUMB_WIDTH: u32 = 448;
 /// Gap between thumbnails.
 const GAP: u32 = 6;
 

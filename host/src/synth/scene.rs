@@ -555,9 +555,9 @@ impl Scene {
         let az = d[0].atan2(d[2]);
         let line = self.treeline
             * (1.0
-                + 0.8
+                + 0.45
                     * f64::from(fbm(
-                        az as f32 * 40.0,
+                        az as f32 * 120.0,
                         0.5,
                         self.seed ^ 0xAB,
                         1.0,
