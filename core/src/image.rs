@@ -210,11 +210,17 @@ mod tests {
         let data = [0u8; 11];
         assert_eq!(
             ImageView::new(&data, 4, 3).unwrap_err(),
-            Error::BufferTooSmall { needed: 12, got: 11 }
+            Error::BufferTooSmall {
+                needed: 12,
+                got: 11
+            }
         );
         assert_eq!(
             ImageView::with_stride(&data, 4, 2, 3).unwrap_err(),
-            Error::StrideTooSmall { width: 4, stride: 3 }
+            Error::StrideTooSmall {
+                width: 4,
+                stride: 3
+            }
         );
         assert_eq!(ImageView::new(&data, 0, 3).unwrap_err(), Error::EmptyImage);
         assert_eq!(

@@ -57,7 +57,12 @@ impl Rect {
         if x1 <= x0 as u64 || y1 <= y0 as u64 {
             return None;
         }
-        Some(Rect::new(x0, y0, (x1 - x0 as u64) as u32, (y1 - y0 as u64) as u32))
+        Some(Rect::new(
+            x0,
+            y0,
+            (x1 - x0 as u64) as u32,
+            (y1 - y0 as u64) as u32,
+        ))
     }
 
     /// Intersection over union as (intersection area, union area); `(0, 0)` for two empty

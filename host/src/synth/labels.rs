@@ -61,7 +61,7 @@ pub fn trace_regions(inside: &[bool], w: usize, h: usize, eps: f64, min_px: usiz
         let ring = trace_outer(&member, (start % w) as i64, (start / w) as i64);
         regions.push((count, simplify(&ring, eps)));
     }
-    regions.sort_by(|a, b| b.0.cmp(&a.0));
+    regions.sort_by_key(|r| std::cmp::Reverse(r.0));
     regions.into_iter().map(|r| r.1).collect()
 }
 

@@ -637,6 +637,7 @@ pub fn preview_jobs(cfg: &SynthConfig, train: usize, test: usize) -> Vec<usize> 
 
 /// Renders and writes `train` + `test` frames under `root` (which must be prepared), in
 /// parallel over frames, advancing `progress` per frame.
+#[allow(clippy::too_many_arguments)]
 pub fn write_dataset(
     cfg: &SynthConfig,
     root: &Path,
