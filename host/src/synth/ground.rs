@@ -255,7 +255,7 @@ fn road_surface(scene: &Scene, x: f32, z: f32, fpx: f32, fpz: f32, fp: f32) -> [
             if s.transverse { fpz } else { fpx },
         );
         if cov > 0.0 {
-            c = mix(c, [0.07, 0.07, 0.075], cov * 0.85);
+            c = scale(c, 1.0 - 0.55 * cov);
         }
     }
     // Cracks: thin lines along the zero set of a noise field, only in cracked areas.

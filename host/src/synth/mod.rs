@@ -41,6 +41,8 @@ use std::path::Path;
 pub const MIN_SIDE: u32 = 32;
 /// Largest accepted frame side.
 pub const MAX_SIDE: u32 = 8192;
+/// Largest accepted frame area (a frame in flight takes about 25 bytes per pixel).
+pub const MAX_PIXELS: u64 = 4096 * 4096;
 
 /// Train or test.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -145,6 +147,9 @@ pub fn check_size(width: u32, height: u32) -> Result<()> {
         bail!(
             "frame size {width}x{height}: width and height must be {MIN_SIDE}..{MAX_SIDE} pixels"
         );
+    }
+    if u64::from(width) * u64::from(height) > MAX_PIXELS {
+        bail!("frame size {width}x{height}: more than {MAX_PIXELS} pixels");
     }
     if width < height / 2 || height < width / 8 {
         bail!("frame size {width}x{height}: aspect ratio too far from a road camera's 2:1");

@@ -869,7 +869,7 @@ pub fn obstacle_casters(obj: &Object3D, light: &Light) -> Vec<Caster> {
     let cz = 0.5 * (obj.bmin[2] + obj.bmax[2]);
     let r = 0.5 * (obj.bmax[0] - obj.bmin[0]).max(obj.bmax[2] - obj.bmin[2]) * 0.8;
     let h = obj.bmax[1];
-    let mut v = vec![Caster::ambient([cx, cz], [cx, cz], r * 1.15, r * 0.6, 0.55)];
+    let mut v = vec![Caster::ambient([cx, cz], [cx, cz], r * 1.3, r * 0.7, 0.65)];
     let sd = light.sun_dir;
     if light.sun > 0.05 && sd[1] > 0.05 {
         let len = h / sd[1] * 0.85;
