@@ -118,6 +118,10 @@ pub struct SurroundingsConfig {
     pub trees_per_100m: f64,
     /// Mean number of parked cars per 100 m and side.
     pub parked_cars_per_100m: f64,
+    /// Mean number of sign posts per 100 m and side.
+    pub poles_per_100m: f64,
+    /// Mean number of bushes per 100 m and side.
+    pub bushes_per_100m: f64,
     /// Chance that a verge is grass rather than pavement.
     pub grass_prob: f64,
     /// Chance of sunshine (hard cast shadows); otherwise overcast.
@@ -270,6 +274,8 @@ impl Default for SurroundingsConfig {
             building_height_max_m: 16.0,
             trees_per_100m: 6.0,
             parked_cars_per_100m: 5.0,
+            poles_per_100m: 3.0,
+            bushes_per_100m: 10.0,
             grass_prob: 0.5,
             sun_prob: 0.5,
             sun_elevation_min_deg: 20.0,
@@ -521,6 +527,20 @@ impl SynthConfig {
             s.parked_cars_per_100m,
             0.0,
             40.0,
+        )?;
+        check_range(
+            "surroundings.poles_per_100m",
+            s.poles_per_100m,
+            s.poles_per_100m,
+            0.0,
+            100.0,
+        )?;
+        check_range(
+            "surroundings.bushes_per_100m",
+            s.bushes_per_100m,
+            s.bushes_per_100m,
+            0.0,
+            200.0,
         )?;
         check_range(
             "surroundings.sun_elevation_min_deg/sun_elevation_max_deg",

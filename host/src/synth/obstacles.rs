@@ -1025,6 +1025,69 @@ pub fn parked_car(rng: &mut Rng, x: f64, z: f64) -> Object3D {
     Object3D::new(prims, LABEL_IGNORE)
 }
 
+/// A sign post at road point (x, z): pole and a plate facing the traffic; label 0.
+pub fn sign_post(rng: &mut Rng, x: f64, z: f64) -> Object3D {
+    let h = rng.uniform(2.0, 2.8);
+    let plates: [[f32; 3]; 4] = [
+        [0.8, 0.8, 0.8],
+        [0.1, 0.25, 0.6],
+        [0.7, 0.12, 0.1],
+        [0.8, 0.65, 0.1],
+    ];
+    let plate = *rng.clone().pick(&plates).expect("plates");
+    let _ = rng.next_u64();
+    let size = rng.uniform(0.25, 0.35);
+    Object3D::new(
+        vec![
+            Prim {
+                shape: Shape::Cylinder {
+                    c: [x, h / 2.0, z],
+                    r: 0.035,
+                    half_len: h / 2.0,
+                    lying: false,
+                    yaw: 0.0,
+                },
+                mat: mat([0.5, 0.5, 0.52], Pattern::Plain, 0.3),
+            },
+            Prim {
+                shape: Shape::Cuboid {
+                    c: [x, h - size, z - 0.05],
+                    half: [size, size, 0.015],
+                    yaw: rng.uniform(-0.2, 0.2),
+                },
+                mat: mat(plate, Pattern::Plain, 0.2),
+            },
+        ],
+        LABEL_IGNORE,
+    )
+}
+
+/// A bush at road point (x, z): a few low foliage lumps; label 0.
+pub fn bush(rng: &mut Rng, x: f64, z: f64) -> Object3D {
+    let r = rng.uniform(0.4, 1.1);
+    let green = [
+        rng.uniform(0.14, 0.26) as f32,
+        rng.uniform(0.24, 0.36) as f32,
+        rng.uniform(0.08, 0.16) as f32,
+    ];
+    let seed = rng.next_u64() as u32;
+    let mut prims = Vec::new();
+    for k in 0..(2 + rng.below(3)) {
+        let lr = r * rng.uniform(0.6, 1.0);
+        let off = r * rng.uniform(0.0, 0.8);
+        let a = rng.uniform(0.0, std::f64::consts::TAU);
+        prims.push(Prim {
+            shape: Shape::Ellipsoid {
+                c: [x + off * a.cos(), lr * 0.7, z + off * a.sin()],
+                radii: [lr, lr * rng.uniform(0.7, 1.0), lr],
+                yaw: 0.0,
+            },
+            mat: mat(green, Pattern::Foliage(seed.wrapping_add(k as u32)), 0.0),
+        });
+    }
+    Object3D::new(prims, LABEL_IGNORE)
+}
+
 /// A tree at road point (x, z): trunk and ragged crown; label 0.
 pub fn tree(rng: &mut Rng, x: f64, z: f64) -> Object3D {
     let trunk_h = rng.uniform(1.8, 3.5);

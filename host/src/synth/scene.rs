@@ -10,7 +10,7 @@ use super::camera::Vec3;
 use super::config::SynthConfig;
 use super::ground::Caster;
 use super::noise::{fbm, hash2, hash_unit, square_wave, value};
-use super::obstacles::{normalize, parked_car, tree, Light, Object3D};
+use super::obstacles::{bush, normalize, parked_car, sign_post, tree, Light, Object3D};
 use crate::rng::Rng;
 
 /// Paving of a sidewalk.
@@ -467,6 +467,22 @@ impl Scene {
                     }
                 }
                 objects.push(t);
+            }
+            // Sign posts at the kerb, bushes on the verge.
+            let span = (SCENE_AHEAD_M + SCENE_BEHIND_M) / 100.0;
+            for _ in 0..((span * s.poles_per_100m * rng.uniform(0.0, 2.0)) as u64) {
+                let pz = rng.uniform(-SCENE_BEHIND_M, SCENE_AHEAD_M);
+                let px = sign * (road_half + f64::from(side.curb_w) + rng.uniform(0.3, 0.6));
+                objects.push(sign_post(&mut rng.fork(), px, pz));
+            }
+            let verge_x = road_half + f64::from(side.curb_w + side.sidewalk_w);
+            for _ in 0..((span * s.bushes_per_100m * rng.uniform(0.0, 2.0)) as u64) {
+                let bz = rng.uniform(-SCENE_BEHIND_M, SCENE_AHEAD_M);
+                let bx = sign * rng.uniform(verge_x + 0.5, side.facade_x.max(verge_x + 0.6));
+                let b = bush(&mut rng.fork(), bx, bz);
+                let r = 0.5 * (b.bmax[0] - b.bmin[0]);
+                casters.push(Caster::ambient([bx, bz], [bx, bz], r, r * 0.6, 0.5));
+                objects.push(b);
             }
             // Parked cars just off the road, along the kerb.
             let n_cars = ((SCENE_AHEAD_M + SCENE_BEHIND_M) / 100.0
