@@ -349,6 +349,13 @@ pub fn render_frame(cfg: &SynthConfig, width: u32, height: u32, seed: u64, id: F
     for (k, o) in obstacles.iter().enumerate() {
         drawn.push((&o.object, k as u16 + 1));
     }
+    // Front to back, so the depth test rejects hidden pixels before the shape tests.
+    let near_depth = |o: &Object3D| {
+        let dx = (pos[0] - pos[0].clamp(o.bmin[0], o.bmax[0])).abs();
+        let dz = (pos[2] - pos[2].clamp(o.bmin[2], o.bmax[2])).abs();
+        dx.hypot(dz)
+    };
+    drawn.sort_by(|a, b| near_depth(a.0).total_cmp(&near_depth(b.0)));
     for (obj, inst) in drawn {
         let mut umin = f64::INFINITY;
         let mut umax = f64::NEG_INFINITY;
@@ -373,7 +380,9 @@ pub fn render_frame(cfg: &SynthConfig, width: u32, height: u32, seed: u64, id: F
                     obj.bmax[2]
                 },
             ];
-            match cam.project(p) {
+            // Objects reaching beside or behind the camera plane are out of view (the
+            // field of view is about +-24 degrees) and would span the whole screen.
+            match cam.project(p).filter(|q| q.2 > 0.5) {
                 Some((u, v, _)) => {
                     umin = umin.min(u);
                     umax = umax.max(u);
@@ -398,6 +407,11 @@ pub fn render_frame(cfg: &SynthConfig, width: u32, height: u32, seed: u64, id: F
             for u in u0..u1 {
                 let i = v * w + u;
                 let d = cam.ray(u as f64 + 0.5, v as f64 + 0.5);
+                // Cheap rejection: the ray misses the bounds, or something nearer is drawn.
+                match obj.bounds_entry(pos, d) {
+                    Some(te) if (te as f32) < depth[i] => {}
+                    _ => continue,
+                }
                 if let Some(hit) = obj.intersect(pos, d) {
                     if (hit.t as f32) < depth[i] {
                         let c = obstacles::shade(obj, &hit, &light, normalize(d), sun_vis);

@@ -158,6 +158,9 @@ pub struct Hit {
 
 #[inline]
 fn rot_y(v: Vec3, yaw: f64) -> Vec3 {
+    if yaw == 0.0 {
+        return v;
+    }
     let (s, c) = yaw.sin_cos();
     [v[0] * c - v[2] * s, v[1], v[0] * s + v[2] * c]
 }
@@ -352,6 +355,29 @@ impl Object3D {
             bmax,
             label,
         }
+    }
+
+    /// Ray parameter where the ray `o + t d` enters the bounds, or `None` if it misses them.
+    #[inline]
+    pub fn bounds_entry(&self, o: Vec3, d: Vec3) -> Option<f64> {
+        let mut t0 = 0.0f64;
+        let mut t1 = f64::INFINITY;
+        for k in 0..3 {
+            if d[k].abs() < 1e-12 {
+                if o[k] < self.bmin[k] || o[k] > self.bmax[k] {
+                    return None;
+                }
+                continue;
+            }
+            let inv = 1.0 / d[k];
+            let (a, b) = ((self.bmin[k] - o[k]) * inv, (self.bmax[k] - o[k]) * inv);
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+            if t0 > t1 {
+                return None;
+            }
+        }
+        Some(t0)
     }
 
     /// Nearest hit of the ray `o + t d`, accepting foliage only where its ragged silhouette
@@ -1125,7 +1151,7 @@ pub fn tree(rng: &mut Rng, x: f64, z: f64) -> Object3D {
         },
     ];
     // Lumps around the crown break its outline into clusters of foliage.
-    for k in 0..(3 + rng.below(4)) {
+    for k in 0..(2 + rng.below(3)) {
         let a = rng.uniform(0.0, std::f64::consts::TAU);
         let el = rng.uniform(-0.4, 0.9);
         let off = crown_r * rng.uniform(0.45, 0.7);
