@@ -252,7 +252,11 @@ pub fn render_frame(cfg: &SynthConfig, width: u32, height: u32, seed: u64, id: F
     let sun_y = light.sun_dir[1] as f32;
     let mut row_casters: Vec<&Caster> = Vec::with_capacity(casters.len());
 
-    // Background: ground, facades, sky.
+    // Background: ground, facades, sky. The tree line's azimuth hardly changes down a
+    // column, so it is computed once per column.
+    let lines: Vec<f64> = (0..w)
+        .map(|u| scene.treeline_at(cam.ray(u as f64 + 0.5, cam.horizon_row())))
+        .collect();
     for v in 0..h {
         let vc = v as f64 + 0.5;
         row_casters.clear();
@@ -321,7 +325,7 @@ pub fn render_frame(cfg: &SynthConfig, width: u32, height: u32, seed: u64, id: F
                     labels[i] = LABEL_FREE;
                 }
             } else {
-                img[i] = scene.sky(d).0;
+                img[i] = scene.sky(d, lines[u]).0;
             }
         }
     }

@@ -564,23 +564,19 @@ impl Scene {
         v.get(i).filter(|f| f.z0 <= z && z <= f.z1)
     }
 
-    /// Sky colour in direction `d` (road frame, not normalised), with the distant tree line.
-    pub fn sky(&self, d: Vec3) -> ([f32; 3], bool) {
+    /// Elevation (radians) of the distant tree line in the azimuth of direction `d`.
+    pub fn treeline_at(&self, d: Vec3) -> f64 {
+        let az = d[0].atan2(d[2]);
+        let n = fbm(az as f32 * 120.0, 0.5, self.seed ^ 0xAB, 1.0, 4, 0.55, 0.0);
+        self.treeline * (1.0 + 0.45 * f64::from(n))
+    }
+
+    /// Sky colour in direction `d` (road frame, not normalised) above a tree line at
+    /// elevation `line` (from [`Scene::treeline_at`]); the flag tells a tree-line pixel.
+    pub fn sky(&self, d: Vec3, line: f64) -> ([f32; 3], bool) {
         let flat = (d[0] * d[0] + d[2] * d[2]).sqrt().max(1e-9);
         let el = (d[1] / flat).atan();
         let az = d[0].atan2(d[2]);
-        let line = self.treeline
-            * (1.0
-                + 0.45
-                    * f64::from(fbm(
-                        az as f32 * 120.0,
-                        0.5,
-                        self.seed ^ 0xAB,
-                        1.0,
-                        4,
-                        0.55,
-                        0.0,
-                    )));
         if el < line {
             let leaf = value(az as f32 * 900.0, el as f32 * 900.0, self.seed ^ 0xAC);
             let haze = 0.35;
