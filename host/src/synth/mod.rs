@@ -268,7 +268,7 @@ pub fn render_frame(cfg: &SynthConfig, width: u32, height: u32, seed: u64, id: F
                 hi >= z0 && lo <= z1
             }));
         }
-        for u in 0..w {
+        for (u, &line) in lines.iter().enumerate() {
             let i = v * w + u;
             let d = cam.ray(u as f64 + 0.5, vc);
             let t_ground = if d[1] < 0.0 {
@@ -325,7 +325,7 @@ pub fn render_frame(cfg: &SynthConfig, width: u32, height: u32, seed: u64, id: F
                     labels[i] = LABEL_FREE;
                 }
             } else {
-                img[i] = scene.sky(d, lines[u]).0;
+                img[i] = scene.sky(d, line).0;
             }
         }
     }
