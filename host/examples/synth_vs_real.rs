@@ -2,11 +2,12 @@
 //!
 //! `cargo run --release --example synth_vs_real -- REAL.jpg OUT.png [SEED] [FRAME]`
 //!
-//! Uses the first training frame from FRAME on that shows an obstacle taller than 30 cm nearer than 20 m, so the
+//! Uses the first training frame from FRAME on that shows a crate taller than 20 cm nearer than 25 m, so the
 //! comparison has something on the road like the real frame.
 
 use anyhow::{bail, Context, Result};
 use tod_host::synth::config::SynthConfig;
+use tod_host::synth::obstacles::Class;
 use tod_host::synth::{render_frame, FrameId, Split};
 
 fn main() -> Result<()> {
@@ -22,7 +23,7 @@ fn main() -> Result<()> {
     let near = |f: &tod_host::synth::Frame| {
         f.objects
             .iter()
-            .any(|o| o.distance_m < 20.0 && o.height_m > 0.3)
+            .any(|o| o.class == Class::Crate && o.distance_m < 25.0 && o.height_m > 0.2)
     };
     let frame = (index..index + 200)
         .map(|i| {
