@@ -16,3 +16,4 @@ pub mod progress;
 pub mod reference;
 pub mod report;
 pub mod rng;
+pub mod synth;
