@@ -114,9 +114,7 @@ pub fn discretise(labels: &[&Label], pairs: &[(u8, u8)]) -> Discrete {
     normalise(&mut v);
     let project = |v: &[f64]| -> Vec<f64> {
         let mv: f64 = mean.iter().zip(v).map(|(m, x)| m * x).sum();
-        (0..n)
-            .map(|i| sum_bits(row(i), |j| v[j]) - mv)
-            .collect()
+        (0..n).map(|i| sum_bits(row(i), |j| v[j]) - mv).collect()
     };
     for _ in 0..PCA_MAX_ITERATIONS {
         let u = project(&v);
