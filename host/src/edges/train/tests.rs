@@ -154,10 +154,25 @@ fn trees_are_well_formed() {
         u32::from_le_bytes(bytes[28..32].try_into().unwrap()) as usize,
         nodes
     );
+    let leaves = forest.leaves.len();
     assert_eq!(
         u32::from_le_bytes(bytes[32..36].try_into().unwrap()) as usize,
-        forest.leaves.len()
+        leaves
     );
+    // The section is exactly header + tree starts + nodes + band offsets + counts +
+    // segmentations + pool (docs/model-format.md).
+    let pool: usize = forest
+        .leaves
+        .iter()
+        .map(|l| l.bands.iter().map(Vec::len).sum::<usize>())
+        .sum();
+    assert_eq!(
+        u32::from_le_bytes(bytes[36..40].try_into().unwrap()) as usize,
+        pool
+    );
+    let expected =
+        48 + 4 * (3 + 1) + 12 * nodes + 4 * (3 * leaves + 1) + leaves + 256 * leaves + pool;
+    assert_eq!(bytes.len(), expected);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
