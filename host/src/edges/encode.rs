@@ -1,0 +1,295 @@
+//! Encoding an [`EdgeForest`] as the `EDGF` section of a model bundle, byte for byte as
+//! `docs/model-format.md` specifies, and writing a whole `.todm` holding it.
+//!
+//! The encoder checks the forest against everything the core parser
+//! (`tod_core::edge_forest::model`) validates, so a forest that encodes also parses, and an
+//! inconsistent one is refused here with a message that names the tree, node or leaf.
+
+use super::model::{EdgeForest, Node};
+use crate::bundle::BundleWriter;
+use anyhow::{bail, ensure, Context, Result};
+use std::path::Path;
+use tod_core::channels::CHANNELS;
+use tod_core::edge_forest::features::{CELLS, FEATURES};
+
+/// The section's tag.
+pub const TAG: [u8; 4] = *b"EDGF";
+/// Section version written.
+pub const SECTION_VERSION: u32 = 1;
+/// Channel format written: `tod_core::channels` as documented in `docs/fixed-point.md`.
+pub const CHANNEL_FORMAT: u32 = 1;
+/// Edge bands per leaf.
+pub const BANDS: usize = 3;
+/// Bytes of the section header.
+pub const HEADER_LEN: usize = 48;
+
+fn u32_of(n: usize, what: &str) -> Result<u32> {
+    u32::try_from(n).with_context(|| format!("{what} ({n}) does not fit in u32"))
+}
+
+fn u16_of(n: usize, what: &str) -> Result<u16> {
+    u16::try_from(n).with_context(|| format!("{what} ({n}) does not fit in u16"))
+}
+
+/// Checks `forest` for everything the format and the core parser require.
+pub fn check(forest: &EdgeForest) -> Result<()> {
+    let s = &forest.shape;
+    let g = usize::from(s.out);
+    ensure!(
+        (1..=16).contains(&g),
+        "output patch side {g} must be 1..=16"
+    );
+    ensure!(
+        s.patch == 32 && s.shrink == 2 && s.stride == 2,
+        "patch {}, shrink {}, stride {}: only 32, 2, 2 are supported",
+        s.patch,
+        s.shrink,
+        s.stride
+    );
+    ensure!(!forest.trees.is_empty(), "the forest has no tree");
+    let t = forest.trees.len();
+    ensure!(
+        s.trees_per_location >= 1 && usize::from(s.trees_per_location) <= t,
+        "{} trees per location with {t} trees",
+        s.trees_per_location
+    );
+    u16_of(t, "number of trees")?;
+    let leaves = forest.leaves.len();
+    for (ti, tree) in forest.trees.iter().enumerate() {
+        ensure!(!tree.is_empty(), "tree {ti} has no node");
+        for (ni, node) in tree.iter().enumerate() {
+            match *node {
+                Node::Leaf(l) => ensure!(
+                    (l as usize) < leaves,
+                    "tree {ti} node {ni}: leaf index {l} ≥ {leaves} leaves"
+                ),
+                Node::Split {
+                    feature, left: lc, ..
+                } => {
+                    ensure!(
+                        (feature as usize) < FEATURES,
+                        "tree {ti} node {ni}: feature id {feature} ≥ {FEATURES}"
+                    );
+                    let lc = lc as usize;
+                    ensure!(
+                        lc > ni && lc + 1 < tree.len(),
+                        "tree {ti} node {ni}: children {lc}, {} outside {}..{}",
+                        lc + 1,
+                        ni + 1,
+                        tree.len()
+                    );
+                }
+            }
+        }
+    }
+    for (li, leaf) in forest.leaves.iter().enumerate() {
+        ensure!(leaf.segments >= 1, "leaf {li} has no segment");
+        ensure!(
+            leaf.segmentation.len() == g * g,
+            "leaf {li}: segmentation has {} labels, {} expected",
+            leaf.segmentation.len(),
+            g * g
+        );
+        if let Some(&bad) = leaf.segmentation.iter().find(|&&v| v >= leaf.segments) {
+            bail!("leaf {li}: label {bad} ≥ {} segments", leaf.segments);
+        }
+        for (b, band) in leaf.bands.iter().enumerate() {
+            if let Some(&bad) = band.iter().find(|&&p| usize::from(p) >= g * g) {
+                bail!("leaf {li} band {b}: pixel {bad} ≥ {}", g * g);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The `EDGF` section bytes of `forest`.
+pub fn encode(forest: &EdgeForest) -> Result<Vec<u8>> {
+    check(forest)?;
+    let s = &forest.shape;
+    let g = usize::from(s.out);
+    let t = forest.trees.len();
+    let nodes: usize = forest.trees.iter().map(Vec::len).sum();
+    let leaves = forest.leaves.len();
+    let pool: usize = forest
+        .leaves
+        .iter()
+        .flat_map(|l| l.bands.iter().map(Vec::len))
+        .sum();
+
+    let mut out = Vec::with_capacity(
+        HEADER_LEN
+            + 4 * (t + 1)
+            + 12 * nodes
+            + 4 * (leaves * BANDS + 1)
+            + leaves * (1 + g * g)
+            + pool,
+    );
+    let p32 = |out: &mut Vec<u8>, v: u32| out.extend_from_slice(&v.to_le_bytes());
+    let p16 = |out: &mut Vec<u8>, v: u16| out.extend_from_slice(&v.to_le_bytes());
+    p32(&mut out, SECTION_VERSION);
+    p32(&mut out, CHANNEL_FORMAT);
+    p16(&mut out, s.patch);
+    p16(&mut out, s.out);
+    p16(&mut out, s.shrink);
+    p16(&mut out, s.stride);
+    p16(&mut out, CHANNELS as u16);
+    p16(&mut out, CELLS as u16);
+    p16(&mut out, u16_of(t, "number of trees")?);
+    p16(&mut out, s.trees_per_location);
+    p32(&mut out, FEATURES as u32);
+    p32(&mut out, u32_of(nodes, "number of nodes")?);
+    p32(&mut out, u32_of(leaves, "number of leaves")?);
+    p32(&mut out, u32_of(pool, "edge-pixel pool length")?);
+    p16(&mut out, BANDS as u16);
+    p16(&mut out, 0);
+    p32(&mut out, 0);
+    debug_assert_eq!(out.len(), HEADER_LEN);
+
+    // Tree starts.
+    let mut start = 0usize;
+    p32(&mut out, 0);
+    for tree in &forest.trees {
+        start += tree.len();
+        p32(&mut out, u32_of(start, "node index")?);
+    }
+    // Nodes, child indices made absolute.
+    let mut base = 0usize;
+    for tree in &forest.trees {
+        for node in tree {
+            let (a, thr, child) = match *node {
+                Node::Leaf(l) => (l, 0i32, 0u32),
+                Node::Split {
+                    feature,
+                    threshold,
+                    left,
+                } => (
+                    feature,
+                    threshold,
+                    u32_of(base + left as usize, "child index")?,
+                ),
+            };
+            p32(&mut out, a);
+            out.extend_from_slice(&thr.to_le_bytes());
+            p32(&mut out, child);
+        }
+        base += tree.len();
+    }
+    // Band offsets.
+    let mut off = 0usize;
+    p32(&mut out, 0);
+    for leaf in &forest.leaves {
+        for band in &leaf.bands {
+            off += band.len();
+            p32(&mut out, u32_of(off, "band offset")?);
+        }
+    }
+    // Segment counts, segmentations, pool.
+    out.extend(forest.leaves.iter().map(|l| l.segments));
+    for leaf in &forest.leaves {
+        out.extend_from_slice(&leaf.segmentation);
+    }
+    for leaf in &forest.leaves {
+        for band in &leaf.bands {
+            out.extend_from_slice(band);
+        }
+    }
+    Ok(out)
+}
+
+/// A whole `.todm` bundle holding only the `EDGF` section of `forest`.
+pub fn bundle(forest: &EdgeForest) -> Result<Vec<u8>> {
+    let mut w = BundleWriter::new();
+    w.section(TAG, encode(forest)?)?;
+    w.finish()
+}
+
+/// Writes [`bundle`] of `forest` to `path`.
+pub fn write_bundle(forest: &EdgeForest, path: &Path) -> Result<()> {
+    let bytes = bundle(forest)?;
+    std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::edges::model::{ForestShape, Leaf};
+
+    /// One tree: a root split on feature 5 into two leaves.
+    fn tiny() -> EdgeForest {
+        let leaf = |seg: u8, band0: Vec<u8>| Leaf {
+            segments: seg,
+            segmentation: vec![0; 256],
+            bands: [band0, vec![1], vec![]],
+        };
+        EdgeForest {
+            shape: ForestShape {
+                trees_per_location: 1,
+                ..ForestShape::default()
+            },
+            trees: vec![vec![
+                Node::Split {
+                    feature: 5,
+                    threshold: -3,
+                    left: 1,
+                },
+                Node::Leaf(0),
+                Node::Leaf(1),
+            ]],
+            leaves: vec![leaf(1, vec![0, 17]), leaf(2, vec![255])],
+        }
+    }
+
+    #[test]
+    fn layout_matches_the_format_page() {
+        let b = encode(&tiny()).unwrap();
+        let r32 = |at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap());
+        let r16 = |at: usize| u16::from_le_bytes(b[at..at + 2].try_into().unwrap());
+        assert_eq!((r32(0), r32(4)), (1, 1));
+        assert_eq!([r16(8), r16(10), r16(12), r16(14)], [32, 16, 2, 2]);
+        assert_eq!([r16(16), r16(18), r16(20), r16(22)], [13, 5, 1, 1]);
+        assert_eq!([r32(24), r32(28), r32(32), r32(36)], [7228, 3, 2, 5]);
+        assert_eq!((r16(40), r16(42), r32(44)), (3, 0, 0));
+        // Tree starts 0, 3; the root node: feature 5, threshold -3, child 1.
+        assert_eq!((r32(48), r32(52)), (0, 3));
+        assert_eq!((r32(56), r32(60) as i32, r32(64)), (5, -3, 1));
+        assert_eq!((r32(68), r32(76)), (0, 0));
+        assert_eq!((r32(80), r32(88)), (1, 0));
+        // Band offsets: leaf 0 bands of 2, 1, 0 pixels, leaf 1 of 1, 1, 0.
+        let off: Vec<u32> = (0..7).map(|i| r32(92 + 4 * i)).collect();
+        assert_eq!(off, [0, 2, 3, 3, 4, 5, 5]);
+        let rest = &b[120..];
+        assert_eq!(&rest[..2], &[1, 2]);
+        assert_eq!(&rest[2 + 512..], &[0, 17, 1, 255, 1]);
+    }
+
+    #[test]
+    fn rejects_inconsistent_forests() {
+        let mut f = tiny();
+        f.trees[0][0] = Node::Split {
+            feature: 5,
+            threshold: 0,
+            left: 2,
+        };
+        assert!(encode(&f).unwrap_err().to_string().contains("children"));
+        let mut f = tiny();
+        f.trees[0][1] = Node::Leaf(9);
+        assert!(encode(&f).unwrap_err().to_string().contains("leaf index"));
+        let mut f = tiny();
+        f.trees[0][0] = Node::Split {
+            feature: FEATURES as u32,
+            threshold: 0,
+            left: 1,
+        };
+        assert!(encode(&f).unwrap_err().to_string().contains("feature"));
+        let mut f = tiny();
+        f.leaves[0].segmentation[3] = 1;
+        assert!(encode(&f).unwrap_err().to_string().contains("label"));
+        let mut f = tiny();
+        f.leaves[0].segmentation.pop();
+        assert!(encode(&f).is_err());
+        let mut f = tiny();
+        f.shape.trees_per_location = 2;
+        assert!(encode(&f).is_err());
+        assert!(bundle(&tiny()).is_ok());
+    }
+}
