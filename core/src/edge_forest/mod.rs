@@ -1,6 +1,13 @@
-//! The structured edge forest (spec §2.3-§2.4): features of a channel patch, the forest model
-//! parsed from a bundle's `EDGF` section, and edge detection.
-//!
-//! Built so far: [`features`]. The model parser and detection follow.
+//! The structured edge forest (spec §2.3-§2.4): features of a channel patch ([`features`]),
+//! the forest model parsed from a bundle's `EDGF` section ([`model`]), and edge detection
+//! ([`detect`], with [`pad`], [`orient`] and [`nms`]).
 
+pub mod detect;
 pub mod features;
+pub mod model;
+pub mod nms;
+pub mod orient;
+pub mod pad;
+
+pub use detect::{detect, detect_scratch_len, EdgeConfig};
+pub use model::EdgeForestModel;

@@ -1,0 +1,634 @@
+//! Structured edge detection (spec §2.4): pad, compute the channels, walk the trees at every
+//! location of the stride-2 grid, accumulate the leaves' edge votes, normalise, smooth, and
+//! optionally sharpen, thin (orientation + non-maximum suppression) and average over scales.
+//!
+//! Stages, each a public function over borrowed views:
+//!
+//! | stage | function | output format |
+//! |---|---|---|
+//! | padding | [`super::pad::pad`] | RGB `[u8; 3]`, [`super::pad::padded_size`] |
+//! | channels | [`crate::channels::compute`] | see [`crate::channels`] |
+//! | colour for sharpening | [`smooth_rgb`] | 3 planes `u16` Q8.8, triangle r = 1 |
+//! | votes | [`votes`] | `u16` integer counts on the vote grid ([`vote_size`]) |
+//! | normalisation + crop | [`normalise`] | `u16` Q1.15 edge strength |
+//! | smoothing | [`finish`] (triangle r = 1, then Q1.15 → Q0.16) | `u16` Q0.16 |
+//! | orientation | [`super::orient::orientation`] | `u16`, π/65536 units |
+//! | thinning | [`super::nms::suppress`] | `u16` Q0.16 |
+//! | scales | [`resize_rgb`], [`resize`] | bilinear, Q16.16 positions |
+//!
+//! **Edge strength** is `votes · stride² / (g² · trees per location) · k` with k = 2, 1.8 or
+//! 1.66 for sharpening 0, 1 or 2 (the reference's normalisation). It can exceed 1 (at most k,
+//! where every tree at every covering location votes for the pixel), so the normalised map
+//! is Q1.15 (saturating at 2 − 2^−15) until the smoothing, and the final map is **u16 Q0.16
+//! saturating at 65535** (strengths ≥ 1 all read 65535; they are rare in trained forests and
+//! are edges at every threshold of the boundary benchmark anyway).
+//!
+//! Every output pixel of a leaf's g x g window is the padded-image pixel
+//! `(2r + (32 − g)/2 + i, 2c + (32 − g)/2 + j)` of grid location (r, c), as in the reference.
+
+use super::model::{EdgeForestModel, BANDS, IMAGE_PATCH, MAX_OUT, STRIDE};
+use super::nms::{self, NmsConfig};
+use super::{orient, pad};
+use crate::arena::{bytes_for, Arena};
+use crate::channels::{self, Channels};
+use crate::{triangle, Error, ImageView};
+
+/// Largest frame side [`detect`] accepts (keeps every size computation far from overflow).
+pub const MAX_SIDE: usize = 16384;
+/// Radius of the final edge-map smoothing (spec: triangle(·, 1)).
+pub const EDGE_SMOOTH_RADIUS: usize = 1;
+/// Radius of the colour smoothing for sharpening (the reference's `convTri(I, 1)`).
+pub const COLOUR_SMOOTH_RADIUS: usize = 1;
+/// Scales of the multiscale mode, as (numerator, denominator): 1/2, 1, 2.
+pub const SCALES: [(usize, usize); 3] = [(1, 2), (1, 1), (2, 1)];
+/// The normalisation factor k per sharpening level, as (numerator, denominator).
+pub const SHARPEN_GAIN: [(u64, u64); 3] = [(2, 1), (9, 5), (83, 50)];
+
+/// Detection settings; the defaults are the reference's (sharpen 2, single scale, thinning
+/// on with r = 1, s = 5, m = 1.01).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EdgeConfig {
+    /// Sharpening 0 (plain votes), 1 or 2 (relabel bands 0..sharpen − 1 by colour, vote at
+    /// bands 0..=sharpen); reference default 2.
+    pub sharpen: u8,
+    /// Average the edge maps of the frame at scales 1/2, 1 and 2 (reference: off, 5x slower).
+    pub multiscale: bool,
+    /// Thin the edge map by non-maximum suppression (reference: on for benchmarking).
+    pub thin: bool,
+    /// Suppression parameters.
+    pub nms: NmsConfig,
+}
+
+impl Default for EdgeConfig {
+    fn default() -> Self {
+        Self {
+            sharpen: 2,
+            multiscale: false,
+            thin: true,
+            nms: NmsConfig::default(),
+        }
+    }
+}
+
+/// Width and height of the vote map of a padded `pw` x `ph` frame for output side `g`: the
+/// stride-2 grid of `((pw − 32) / 2) x ((ph − 32) / 2)` locations plus one window.
+pub const fn vote_size(pw: usize, ph: usize, g: usize) -> (usize, usize) {
+    (
+        pw.saturating_sub(IMAGE_PATCH) + g,
+        ph.saturating_sub(IMAGE_PATCH) + g,
+    )
+}
+
+/// Grid locations (columns, rows) of a padded `pw` x `ph` frame.
+pub const fn grid_size(pw: usize, ph: usize) -> (usize, usize) {
+    (
+        pw.saturating_sub(IMAGE_PATCH).div_ceil(STRIDE),
+        ph.saturating_sub(IMAGE_PATCH).div_ceil(STRIDE),
+    )
+}
+
+/// Size of the frame at scale `num / den`: rounded half up, at least 1.
+pub const fn scaled_size(width: usize, height: usize, num: usize, den: usize) -> (usize, usize) {
+    let sw = (2 * width * num + den) / (2 * den);
+    let sh = (2 * height * num + den) / (2 * den);
+    (if sw == 0 { 1 } else { sw }, if sh == 0 { 1 } else { sh })
+}
+
+/// Scratch bytes of one scale ([`detect_single`]) at `width` x `height`.
+const fn single_len(config: &EdgeConfig, width: usize, height: usize) -> usize {
+    let (pw, ph) = pad::padded_size(width, height);
+    let (vw, vh) = vote_size(pw, ph, MAX_OUT);
+    let colour = if config.sharpen > 0 {
+        bytes_for::<u16>(3 * pw * ph)
+    } else {
+        0
+    };
+    bytes_for::<[u8; 3]>(pw * ph)
+        + channels::scratch_len(pw, ph)
+        + colour
+        + bytes_for::<u32>(triangle::scratch_len(pw, 1))
+        + bytes_for::<u16>(vw * vh)
+        + bytes_for::<u16>(width * height)
+}
+
+/// Scratch bytes [`detect`] needs for a `width` x `height` frame (`usize::MAX` for a frame
+/// side above [`MAX_SIDE`], which `detect` refuses).
+pub const fn detect_scratch_len(config: &EdgeConfig, width: usize, height: usize) -> usize {
+    if width > MAX_SIDE || height > MAX_SIDE {
+        return usize::MAX;
+    }
+    let n = width * height;
+    let thin = if config.thin {
+        bytes_for::<u16>(2 * n) + orient::scratch_len(width, height)
+    } else {
+        0
+    };
+    let scales = if config.multiscale {
+        let mut most = 0;
+        let mut i = 0;
+        while i < SCALES.len() {
+            let (sw, sh) = scaled_size(width, height, SCALES[i].0, SCALES[i].1);
+            let need = bytes_for::<[u8; 3]>(sw * sh)
+                + bytes_for::<u16>(sw * sh)
+                + single_len(config, sw, sh);
+            if need > most {
+                most = need;
+            }
+            i += 1;
+        }
+        most + bytes_for::<u32>(n)
+    } else {
+        single_len(config, width, height)
+    };
+    thin + scales + bytes_for::<u16>(n)
+}
+
+/// The (pairwise, first, second) read offsets of feature `f` relative to the patch corner for
+/// channel planes `w` wide and `n` pixels large.
+#[inline]
+pub fn tap_offsets(f: usize, w: usize, n: usize) -> Option<(bool, usize, usize)> {
+    use super::features::{tap, Tap, PATCH, PIXEL_FEATURES};
+    if f < PIXEL_FEATURES {
+        let z = f / (PATCH * PATCH);
+        let c = (f % (PATCH * PATCH)) / PATCH;
+        let r = f % PATCH;
+        return Some((false, z * n + r * w + c, 0));
+    }
+    match tap(f) {
+        Some(Tap::Pair { z, a, b }) => {
+            let z = z as usize * n;
+            Some((
+                true,
+                z + a.0 as usize * w + a.1 as usize,
+                z + b.0 as usize * w + b.1 as usize,
+            ))
+        }
+        _ => None,
+    }
+}
+
+/// Smooths the padded RGB frame for sharpening: 3 planes of `u16` Q8.8, triangle r = 1.
+pub fn smooth_rgb(
+    rgb: ImageView<'_, [u8; 3]>,
+    tmp: &mut [u32],
+    scratch_plane: &mut [u16],
+    out: &mut [u16],
+) -> Result<(), Error> {
+    let (w, h) = (rgb.width(), rgb.height());
+    let n = w * h;
+    if out.len() < 3 * n || scratch_plane.len() < n {
+        return Err(Error::BufferTooSmall {
+            needed: 3 * n,
+            got: out.len().min(scratch_plane.len()),
+        });
+    }
+    for k in 0..3 {
+        for (y, row) in rgb.rows().enumerate() {
+            for (x, p) in row.iter().enumerate() {
+                scratch_plane[y * w + x] = u16::from(p[k]) << 8;
+            }
+        }
+        let src = ImageView::new(&scratch_plane[..n], w, h)?;
+        triangle::smooth(src, COLOUR_SMOOTH_RADIUS, tmp, &mut out[k * n..(k + 1) * n])?;
+    }
+    Ok(())
+}
+
+/// Most segments a leaf can have (labels are bytes).
+const MAX_SEGMENTS: usize = 256;
+
+/// Accumulates the edge votes of every grid location of a padded frame into `votes`
+/// (`vote_size` elements, tightly packed, zeroed first). `colour` is the [`smooth_rgb`] output
+/// of the padded frame, used when `sharpen > 0`.
+pub fn votes(
+    model: &EdgeForestModel<'_>,
+    ch: &Channels<'_>,
+    colour: &[u16],
+    sharpen: u8,
+    votes: &mut [u16],
+) -> Result<(), Error> {
+    let (pw, ph) = (2 * ch.width, 2 * ch.height);
+    let g = model.out();
+    let (vw, vh) = vote_size(pw, ph, g);
+    let (gw, gh) = grid_size(pw, ph);
+    if votes.len() < vw * vh {
+        return Err(Error::BufferTooSmall {
+            needed: vw * vh,
+            got: votes.len(),
+        });
+    }
+    if sharpen > 2 {
+        return Err(Error::ParameterOutOfRange);
+    }
+    if sharpen > 0 && colour.len() < 3 * pw * ph {
+        return Err(Error::BufferTooSmall {
+            needed: 3 * pw * ph,
+            got: colour.len(),
+        });
+    }
+    votes[..vw * vh].fill(0);
+    let (cw, cn) = (ch.width, ch.width * ch.height);
+    let (trees, per_loc) = (model.trees(), model.trees_per_location());
+    let at = |buf: &[u16], i: usize| buf.get(i).map_or(0, |&v| i32::from(v));
+    let margin = (IMAGE_PATCH - g) / 2;
+    let mut seg = [0u8; MAX_OUT * MAX_OUT];
+    for r in 0..gh {
+        for c in 0..gw {
+            let base = r * cw + c;
+            let e0 = STRIDE * r * vw + STRIDE * c;
+            for t in 0..per_loc {
+                let tree = (((r + c) % 2) * per_loc + t) % trees;
+                let leaf = model.walk(tree, |f| match tap_offsets(f, cw, cn) {
+                    Some((false, a, _)) => at(ch.reg, base + a),
+                    Some((true, a, b)) => at(ch.sim, base + a) - at(ch.sim, base + b),
+                    None => 0,
+                });
+                if sharpen == 0 {
+                    for &p in model.bands(leaf, 0, 1) {
+                        let (i, j) = (usize::from(p) / g, usize::from(p) % g);
+                        if let Some(v) = votes.get_mut(e0 + i * vw + j) {
+                            *v = v.saturating_add(1);
+                        }
+                    }
+                    continue;
+                }
+                let segments = usize::from(model.segments(leaf));
+                if segments < 2 {
+                    continue;
+                }
+                let window = (STRIDE * r + margin) * pw + STRIDE * c + margin;
+                sharpen_leaf(
+                    model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg,
+                );
+                let s = &seg[..g * g];
+                for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
+                    let p = usize::from(p);
+                    let (i, j) = (p / g, p % g);
+                    let l = s[p];
+                    let differs = (j > 0 && s[p - 1] != l)
+                        || (j + 1 < g && s[p + 1] != l)
+                        || (i > 0 && s[p - g] != l)
+                        || (i + 1 < g && s[p + g] != l);
+                    if differs {
+                        if let Some(v) = votes.get_mut(e0 + i * vw + j) {
+                            *v = v.saturating_add(1);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Relabels leaf `leaf`'s segmentation into `seg` by colour (spec §2.4, sharpening): segment
+/// means from every other pixel of the smoothed colour under the window, then every pixel of
+/// bands `0..sharpen` takes the label of the 4-neighbour whose segment mean is closest to its
+/// colour (in pool order, in place, as the reference).
+#[allow(clippy::too_many_arguments)]
+fn sharpen_leaf(
+    model: &EdgeForestModel<'_>,
+    leaf: usize,
+    segments: usize,
+    colour: &[u16],
+    pw: usize,
+    ph: usize,
+    window: usize,
+    sharpen: u8,
+    seg: &mut [u8; MAX_OUT * MAX_OUT],
+) {
+    let g = model.out();
+    let n = pw * ph;
+    let src = model.segmentation(leaf);
+    seg[..src.len()].copy_from_slice(src);
+    let px = |i: usize, j: usize, k: usize| {
+        colour
+            .get(k * n + window + i * pw + j)
+            .map_or(0, |&v| u64::from(v))
+    };
+    let mut sums = [[0u64; 3]; MAX_SEGMENTS];
+    let mut counts = [0u64; MAX_SEGMENTS];
+    for i in (0..g).step_by(2) {
+        for j in (0..g).step_by(2) {
+            let s = usize::from(seg[i * g + j]);
+            counts[s] += 1;
+            for (k, sum) in sums[s].iter_mut().enumerate() {
+                *sum += px(i, j, k);
+            }
+        }
+    }
+    // Means in Q8.8, rounded; a segment without samples is never chosen.
+    let mut means = [[0i64; 3]; MAX_SEGMENTS];
+    for s in 0..segments.min(MAX_SEGMENTS) {
+        let c = counts[s];
+        for k in 0..3 {
+            means[s][k] = (sums[s][k] + c / 2).checked_div(c).unwrap_or(0) as i64;
+        }
+    }
+    for &p in model.bands(leaf, 0, usize::from(sharpen).min(BANDS)) {
+        let p = usize::from(p);
+        let (i, j) = (p / g, p % g);
+        let v = [0, 1, 2].map(|k| px(i, j, k) as i64);
+        let mut best: Option<(i64, u8)> = None;
+        let neighbours = [
+            (j > 0).then(|| p - 1),
+            (j + 1 < g).then(|| p + 1),
+            (i > 0).then(|| p - g),
+            (i + 1 < g).then(|| p + g),
+        ];
+        for q in neighbours.into_iter().flatten() {
+            let s = seg[q];
+            if best.is_some_and(|b| b.1 == s) || counts[usize::from(s)] == 0 {
+                continue;
+            }
+            let m = means[usize::from(s)];
+            let e: i64 = (0..3).map(|k| (m[k] - v[k]) * (m[k] - v[k])).sum();
+            if best.is_none_or(|b| e < b.0) {
+                best = Some((e, s));
+            }
+        }
+        if let Some((_, s)) = best {
+            seg[p] = s;
+        }
+    }
+}
+
+/// Normalises the votes and crops the padding: the `width` x `height` frame's edge strength
+/// in **Q1.15** (saturating), written into `out`.
+pub fn normalise(
+    model: &EdgeForestModel<'_>,
+    votes: ImageView<'_, u16>,
+    sharpen: u8,
+    width: usize,
+    height: usize,
+    out: &mut [u16],
+) -> Result<(), Error> {
+    let g = model.out();
+    let off = pad::PAD - (IMAGE_PATCH - g) / 2;
+    if votes.width() < off + width || votes.height() < off + height {
+        return Err(Error::SizeMismatch {
+            expected: (off + width, off + height),
+            got: (votes.width(), votes.height()),
+        });
+    }
+    if out.len() < width * height {
+        return Err(Error::BufferTooSmall {
+            needed: width * height,
+            got: out.len(),
+        });
+    }
+    let (kn, kd) = match SHARPEN_GAIN.get(usize::from(sharpen)) {
+        Some(&k) => k,
+        None => return Err(Error::ParameterOutOfRange),
+    };
+    let num = (1u64 << 15) * (STRIDE * STRIDE) as u64 * kn;
+    let den = (g * g * model.trees_per_location()) as u64 * kd;
+    for y in 0..height {
+        let Some(row) = votes.row(y + off) else {
+            return Err(Error::EmptyImage);
+        };
+        for (o, &v) in out[y * width..(y + 1) * width]
+            .iter_mut()
+            .zip(&row[off..off + width])
+        {
+            *o = ((u64::from(v) * num + den / 2) / den).min(u64::from(u16::MAX)) as u16;
+        }
+    }
+    Ok(())
+}
+
+/// Smooths the normalised map (Q1.15) with the triangle of radius 1 and converts it to the
+/// final **Q0.16** edge map (saturating at 65535).
+pub fn finish(
+    normalised: ImageView<'_, u16>,
+    tmp: &mut [u32],
+    out: &mut [u16],
+) -> Result<(), Error> {
+    let n = normalised.width() * normalised.height();
+    triangle::smooth(normalised, EDGE_SMOOTH_RADIUS, tmp, out)?;
+    for v in &mut out[..n] {
+        *v = v.saturating_mul(2);
+    }
+    Ok(())
+}
+
+/// Edge map of one scale: the steps from padding to [`finish`], into `out` (Q0.16).
+pub fn detect_single(
+    model: &EdgeForestModel<'_>,
+    config: &EdgeConfig,
+    rgb: ImageView<'_, [u8; 3]>,
+    scratch: &mut [u8],
+    out: &mut [u16],
+) -> Result<(), Error> {
+    let (w, h) = (rgb.width(), rgb.height());
+    if w > MAX_SIDE || h > MAX_SIDE {
+        return Err(Error::ParameterOutOfRange);
+    }
+    if config.sharpen > 2 {
+        return Err(Error::ParameterOutOfRange);
+    }
+    let needed = single_len(config, w, h);
+    if scratch.len() < needed {
+        return Err(Error::BufferTooSmall {
+            needed,
+            got: scratch.len(),
+        });
+    }
+    if out.len() < w * h {
+        return Err(Error::BufferTooSmall {
+            needed: w * h,
+            got: out.len(),
+        });
+    }
+    let (pw, ph) = pad::padded_size(w, h);
+    let (vw, vh) = vote_size(pw, ph, model.out());
+    let mut arena = Arena::new(scratch);
+    let padded: &mut [[u8; 3]] = arena.take(pw * ph)?;
+    let chn_bytes: &mut [u8] = arena.take(channels::scratch_len(pw, ph))?;
+    let colour: &mut [u16] = if config.sharpen > 0 {
+        arena.take(3 * pw * ph)?
+    } else {
+        &mut []
+    };
+    let tmp: &mut [u32] = arena.take(triangle::scratch_len(pw, 1))?;
+    let vote_map: &mut [u16] = arena.take(vw * vh)?;
+    let norm: &mut [u16] = arena.take(w * h)?;
+
+    pad::pad(rgb, padded)?;
+    let padded = ImageView::new(&*padded, pw, ph)?;
+    if config.sharpen > 0 {
+        // The channels' scratch is free until the channels: the conversion's plane lives there.
+        let plane: &mut [u16] = Arena::new(&mut *chn_bytes).take(pw * ph)?;
+        smooth_rgb(padded, tmp, plane, colour)?;
+    }
+    let ch = channels::compute(padded, chn_bytes)?;
+    votes(model, &ch, colour, config.sharpen, vote_map)?;
+    normalise(
+        model,
+        ImageView::new(&*vote_map, vw, vh)?,
+        config.sharpen,
+        w,
+        h,
+        norm,
+    )?;
+    finish(ImageView::new(&*norm, w, h)?, tmp, out)
+}
+
+/// Bilinear resampling of an RGB frame to `dw` x `dh` (pixel centres aligned, Q16.16
+/// positions, rounded): at exactly half size this is the 2x2 average.
+pub fn resize_rgb(
+    src: ImageView<'_, [u8; 3]>,
+    dw: usize,
+    dh: usize,
+    dst: &mut [[u8; 3]],
+) -> Result<(), Error> {
+    if dst.len() < dw * dh {
+        return Err(Error::BufferTooSmall {
+            needed: dw * dh,
+            got: dst.len(),
+        });
+    }
+    for y in 0..dh {
+        for x in 0..dw {
+            let mut px = [0u8; 3];
+            for (k, p) in px.iter_mut().enumerate() {
+                *p = bilinear(src.width(), src.height(), dw, dh, x, y, |xx, yy| {
+                    src.get(xx, yy).map_or(0, |p| u64::from(p[k]))
+                }) as u8;
+            }
+            dst[y * dw + x] = px;
+        }
+    }
+    Ok(())
+}
+
+/// Bilinear resampling of a `u16` plane to `dw` x `dh` (as [`resize_rgb`]); the format
+/// carries through.
+pub fn resize(src: ImageView<'_, u16>, dw: usize, dh: usize, dst: &mut [u16]) -> Result<(), Error> {
+    if dst.len() < dw * dh {
+        return Err(Error::BufferTooSmall {
+            needed: dw * dh,
+            got: dst.len(),
+        });
+    }
+    for y in 0..dh {
+        for x in 0..dw {
+            dst[y * dw + x] = bilinear(src.width(), src.height(), dw, dh, x, y, |xx, yy| {
+                src.get(xx, yy).map_or(0, u64::from)
+            }) as u16;
+        }
+    }
+    Ok(())
+}
+
+/// The value at destination pixel (x, y) of a `sw` x `sh` → `dw` x `dh` bilinear resampling.
+fn bilinear(
+    sw: usize,
+    sh: usize,
+    dw: usize,
+    dh: usize,
+    x: usize,
+    y: usize,
+    at: impl Fn(usize, usize) -> u64,
+) -> u64 {
+    // Source coordinate (x + 1/2) · s / d − 1/2 in Q16.16, clamped to the image.
+    let pos = |x: usize, s: usize, d: usize| {
+        let p = (((2 * x + 1) * s) << 16) / (2 * d.max(1));
+        let p = p.saturating_sub(1 << 15).min((s.saturating_sub(1)) << 16);
+        let i0 = p >> 16;
+        (i0, (i0 + 1).min(s.saturating_sub(1)), (p & 0xFFFF) as u64)
+    };
+    let (x0, x1, fx) = pos(x, sw, dw);
+    let (y0, y1, fy) = pos(y, sh, dh);
+    let v = at(x0, y0) * (65536 - fx) * (65536 - fy)
+        + at(x1, y0) * fx * (65536 - fy)
+        + at(x0, y1) * (65536 - fx) * fy
+        + at(x1, y1) * fx * fy;
+    (v + (1 << 31)) >> 32
+}
+
+/// The whole detector: edge map of `rgb` into `out` (`width · height`, **u16 Q0.16**, thinned
+/// when `config.thin`), in `scratch` of at least [`detect_scratch_len`] bytes.
+pub fn detect(
+    model: &EdgeForestModel<'_>,
+    config: &EdgeConfig,
+    rgb: ImageView<'_, [u8; 3]>,
+    scratch: &mut [u8],
+    out: &mut [u16],
+) -> Result<(), Error> {
+    let (w, h) = (rgb.width(), rgb.height());
+    if w > MAX_SIDE || h > MAX_SIDE || config.sharpen > 2 {
+        return Err(Error::ParameterOutOfRange);
+    }
+    let n = w * h;
+    let needed = detect_scratch_len(config, w, h);
+    if scratch.len() < needed {
+        return Err(Error::BufferTooSmall {
+            needed,
+            got: scratch.len(),
+        });
+    }
+    if out.len() < n {
+        return Err(Error::BufferTooSmall {
+            needed: n,
+            got: out.len(),
+        });
+    }
+    let mut arena = Arena::new(scratch);
+    if !config.thin {
+        return edge_map(model, config, rgb, &mut arena, &mut out[..n]);
+    }
+    let edges: &mut [u16] = arena.take(n)?;
+    edge_map(model, config, rgb, &mut arena, edges)?;
+    let o: &mut [u16] = arena.take(n)?;
+    let os = arena.take::<u8>(orient::scratch_len(w, h))?;
+    let ev = ImageView::new(&*edges, w, h)?;
+    orient::orientation(ev, os, o)?;
+    nms::suppress(ev, ImageView::new(&*o, w, h)?, &config.nms, out)?;
+    Ok(())
+}
+
+/// The unthinned edge map (one scale or the average of [`SCALES`]) into `edges`.
+fn edge_map(
+    model: &EdgeForestModel<'_>,
+    config: &EdgeConfig,
+    rgb: ImageView<'_, [u8; 3]>,
+    arena: &mut Arena<'_>,
+    edges: &mut [u16],
+) -> Result<(), Error> {
+    let (w, h) = (rgb.width(), rgb.height());
+    if !config.multiscale {
+        let single = arena.take::<u8>(single_len(config, w, h))?;
+        return detect_single(model, config, rgb, single, edges);
+    }
+    let acc: &mut [u32] = arena.take(w * h)?;
+    let most = SCALES.iter().fold(0, |most, &(num, den)| {
+        let (sw, sh) = scaled_size(w, h, num, den);
+        most.max(
+            bytes_for::<[u8; 3]>(sw * sh) + bytes_for::<u16>(sw * sh) + single_len(config, sw, sh),
+        )
+    });
+    let region = arena.take::<u8>(most)?;
+    for &(num, den) in &SCALES {
+        let (sw, sh) = scaled_size(w, h, num, den);
+        let mut sub = Arena::new(&mut *region);
+        let img: &mut [[u8; 3]] = sub.take(sw * sh)?;
+        let e: &mut [u16] = sub.take(sw * sh)?;
+        resize_rgb(rgb, sw, sh, img)?;
+        let single = sub.take::<u8>(single_len(config, sw, sh))?;
+        detect_single(model, config, ImageView::new(&*img, sw, sh)?, single, e)?;
+        let ev = ImageView::new(&*e, sw, sh)?;
+        for y in 0..h {
+            for x in 0..w {
+                acc[y * w + x] += bilinear(sw, sh, w, h, x, y, |xx, yy| {
+                    ev.get(xx, yy).map_or(0, u64::from)
+                }) as u32;
+            }
+        }
+    }
+    let k = SCALES.len() as u32;
+    for (o, &a) in edges.iter_mut().zip(acc.iter()) {
+        *o = ((a + k / 2) / k) as u16;
+    }
+    Ok(())
+}
