@@ -2,3 +2,4 @@
 //! in f64 for clarity, against which the fixed-point results are measured.
 
 pub mod channels;
+pub mod edges;
