@@ -19,6 +19,8 @@ enum Command {
     Eval(cmd::eval::Args),
     /// Run the BSDS boundary benchmark (ODS, OIS, AP) on edge maps.
     EvalEdges(cmd::eval_edges::Args),
+    /// Write structured-forest edge maps of images with a model bundle's edge forest.
+    Edges(cmd::edges::Args),
     /// Write gradient-magnitude edge maps of a BSDS500 split (a baseline for eval-edges).
     EdgesBaseline(cmd::edges_baseline::Args),
 }
@@ -29,6 +31,7 @@ fn main() {
         Command::Synth(a) => cmd::synth::run(a),
         Command::Eval(a) => cmd::eval::run(a),
         Command::EvalEdges(a) => cmd::eval_edges::run(a),
+        Command::Edges(a) => cmd::edges::run(a),
         Command::EdgesBaseline(a) => cmd::edges_baseline::run(a),
     };
     if let Err(e) = result {

@@ -1,5 +1,6 @@
 //! One module per `tod` command: its clap arguments and its `run` function.
 
+pub mod edges;
 pub mod edges_baseline;
 pub mod eval;
 pub mod eval_edges;
