@@ -146,15 +146,13 @@ pub fn votes(forest: &EdgeForest, padded: &[[u8; 3]], pw: usize, ph: usize, shar
                     for j in (0..g).step_by(2) {
                         let s = usize::from(seg[i * g + j]);
                         ns[s] += 1.0;
-                        for k in 0..3 {
-                            mus[s][k] += at(i, j, k);
+                        for (k, mu) in mus[s].iter_mut().enumerate() {
+                            *mu += at(i, j, k);
                         }
                     }
                 }
-                for s in 0..m {
-                    for k in 0..3 {
-                        mus[s][k] /= ns[s];
-                    }
+                for (mu, n) in mus.iter_mut().zip(&ns) {
+                    mu.iter_mut().for_each(|v| *v /= n);
                 }
                 let relabel = leaf.bands[..usize::from(sharpen)].iter().flatten();
                 for &p in relabel {
@@ -919,9 +917,9 @@ mod tests {
         let mut sum_o = 0f64;
         let mut n_o = 0usize;
         let mut over_o = 0usize;
-        for i in 0..w * h {
+        for (i, &q) in o.iter().enumerate() {
             if ef.v[i] > 0.05 {
-                let d = (f64::from(o[i]) / 65536.0 * PI - of.v[i]).abs();
+                let d = (f64::from(q) / 65536.0 * PI - of.v[i]).abs();
                 let d = d.min(PI - d);
                 max_o = max_o.max(d);
                 over_o += usize::from(d > 0.05);
