@@ -26,6 +26,7 @@
 //! Every output pixel of a leaf's g x g window is the padded-image pixel
 //! `(2r + (32 − g)/2 + i, 2c + (32 − g)/2 + j)` of grid location (r, c), as in the reference.
 
+use super::features::{CELLS, CELL_AT, PAIRS, PATCH, PIXEL_FEATURES};
 use super::model::{EdgeForestModel, BANDS, IMAGE_PATCH, MAX_OUT, STRIDE};
 use super::nms::{self, NmsConfig};
 use super::{orient, pad};
@@ -143,28 +144,53 @@ pub const fn detect_scratch_len(config: &EdgeConfig, width: usize, height: usize
     thin + scales + bytes_for::<u16>(n)
 }
 
+/// Cell (row, column) pairs of the pairwise features, in feature order, built at compile
+/// time so that the hot loop decodes a feature id with two divisions and one table load.
+const PAIR_CELLS: [[u8; 4]; PAIRS] = pair_cells();
+
+const fn pair_cells() -> [[u8; 4]; PAIRS] {
+    let mut t = [[0u8; 4]; PAIRS];
+    let n = CELLS * CELLS;
+    let mut p = 0;
+    let mut i = 0;
+    while i < n {
+        let mut j = i + 1;
+        while j < n {
+            t[p] = [
+                CELL_AT[i % CELLS] as u8,
+                CELL_AT[i / CELLS] as u8,
+                CELL_AT[j % CELLS] as u8,
+                CELL_AT[j / CELLS] as u8,
+            ];
+            p += 1;
+            j += 1;
+        }
+        i += 1;
+    }
+    t
+}
+
 /// The (pairwise, first, second) read offsets of feature `f` relative to the patch corner for
-/// channel planes `w` wide and `n` pixels large.
+/// channel planes `w` wide and `n` pixels large (as [`super::features::tap`] decodes it).
 #[inline]
 pub fn tap_offsets(f: usize, w: usize, n: usize) -> Option<(bool, usize, usize)> {
-    use super::features::{tap, Tap, PATCH, PIXEL_FEATURES};
     if f < PIXEL_FEATURES {
         let z = f / (PATCH * PATCH);
         let c = (f % (PATCH * PATCH)) / PATCH;
         let r = f % PATCH;
         return Some((false, z * n + r * w + c, 0));
     }
-    match tap(f) {
-        Some(Tap::Pair { z, a, b }) => {
-            let z = z as usize * n;
-            Some((
-                true,
-                z + a.0 as usize * w + a.1 as usize,
-                z + b.0 as usize * w + b.1 as usize,
-            ))
-        }
-        _ => None,
+    let g = f - PIXEL_FEATURES;
+    let z = (g / PAIRS) * n;
+    let [ra, ca, rb, cb] = *PAIR_CELLS.get(g % PAIRS)?;
+    if g >= PAIRS * crate::channels::CHANNELS {
+        return None;
     }
+    Some((
+        true,
+        z + usize::from(ra) * w + usize::from(ca),
+        z + usize::from(rb) * w + usize::from(cb),
+    ))
 }
 
 /// Smooths the padded RGB frame for sharpening: 3 planes of `u16` Q8.8, triangle r = 1.
@@ -631,4 +657,29 @@ fn edge_map(
         *o = ((a + k / 2) / k) as u16;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::edge_forest::features::{tap, Tap, FEATURES};
+
+    #[test]
+    fn tap_offsets_agree_with_the_feature_decoder() {
+        let (w, n) = (37usize, 37 * 29);
+        for f in 0..FEATURES + 2 {
+            let want = match tap(f) {
+                Some(Tap::Pixel { z, r, c }) => {
+                    Some((false, z as usize * n + r as usize * w + c as usize, 0))
+                }
+                Some(Tap::Pair { z, a, b }) => Some((
+                    true,
+                    z as usize * n + a.0 as usize * w + a.1 as usize,
+                    z as usize * n + b.0 as usize * w + b.1 as usize,
+                )),
+                None => None,
+            };
+            assert_eq!(tap_offsets(f, w, n), want, "feature {f}");
+        }
+    }
 }
