@@ -112,10 +112,21 @@ const fn single_len(config: &EdgeConfig, width: usize, height: usize) -> usize {
         + bytes_for::<u16>(width * height)
 }
 
-/// Scratch bytes [`detect`] needs for a `width` x `height` frame (`usize::MAX` for a frame
-/// side above [`MAX_SIDE`], which `detect` refuses).
-pub const fn detect_scratch_len(config: &EdgeConfig, width: usize, height: usize) -> usize {
+/// True when a frame is too large for this build: a side above [`MAX_SIDE`], or scratch sizes
+/// that would overflow `usize` (on 32-bit targets). Generous: 128 bytes per pixel of the
+/// padded frame at scale 2 bound every buffer.
+pub const fn too_large(width: usize, height: usize) -> bool {
     if width > MAX_SIDE || height > MAX_SIDE {
+        return true;
+    }
+    let padded = (2 * width as u64 + 40) * (2 * height as u64 + 40);
+    padded * 128 > usize::MAX as u64
+}
+
+/// Scratch bytes [`detect`] needs for a `width` x `height` frame (`usize::MAX` for a frame
+/// that is [`too_large`], which `detect` refuses).
+pub const fn detect_scratch_len(config: &EdgeConfig, width: usize, height: usize) -> usize {
+    if too_large(width, height) {
         return usize::MAX;
     }
     let n = width * height;
@@ -258,6 +269,7 @@ pub fn votes(
     let at = |buf: &[u16], i: usize| buf.get(i).map_or(0, |&v| i32::from(v));
     let margin = (IMAGE_PATCH - g) / 2;
     let mut seg = [0u8; MAX_OUT * MAX_OUT];
+    let mut stats = SegmentStats::new();
     for r in 0..gh {
         for c in 0..gw {
             let base = r * cw + c;
@@ -284,7 +296,7 @@ pub fn votes(
                 }
                 let window = (STRIDE * r + margin) * pw + STRIDE * c + margin;
                 sharpen_leaf(
-                    model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg,
+                    model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg, &mut stats,
                 );
                 let s = &seg[..g * g];
                 for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
@@ -307,6 +319,23 @@ pub fn votes(
     Ok(())
 }
 
+/// Per-segment colour sums, sample counts and means of one leaf (reused across leaves).
+struct SegmentStats {
+    sums: [[u64; 3]; MAX_SEGMENTS],
+    counts: [u64; MAX_SEGMENTS],
+    means: [[i64; 3]; MAX_SEGMENTS],
+}
+
+impl SegmentStats {
+    fn new() -> Self {
+        Self {
+            sums: [[0; 3]; MAX_SEGMENTS],
+            counts: [0; MAX_SEGMENTS],
+            means: [[0; 3]; MAX_SEGMENTS],
+        }
+    }
+}
+
 /// Relabels leaf `leaf`'s segmentation into `seg` by colour (spec §2.4, sharpening): segment
 /// means from every other pixel of the smoothed colour under the window, then every pixel of
 /// bands `0..sharpen` takes the label of the 4-neighbour whose segment mean is closest to its
@@ -322,6 +351,7 @@ fn sharpen_leaf(
     window: usize,
     sharpen: u8,
     seg: &mut [u8; MAX_OUT * MAX_OUT],
+    stats: &mut SegmentStats,
 ) {
     let g = model.out();
     let n = pw * ph;
@@ -332,8 +362,15 @@ fn sharpen_leaf(
             .get(k * n + window + i * pw + j)
             .map_or(0, |&v| u64::from(v))
     };
-    let mut sums = [[0u64; 3]; MAX_SEGMENTS];
-    let mut counts = [0u64; MAX_SEGMENTS];
+    let segments = segments.min(MAX_SEGMENTS);
+    let SegmentStats {
+        sums,
+        counts,
+        means,
+    } = stats;
+    // Only the leaf's own segments are reset: clearing all 256 per leaf would dominate.
+    sums[..segments].fill([0; 3]);
+    counts[..segments].fill(0);
     for i in (0..g).step_by(2) {
         for j in (0..g).step_by(2) {
             let s = usize::from(seg[i * g + j]);
@@ -344,8 +381,7 @@ fn sharpen_leaf(
         }
     }
     // Means in Q8.8, rounded; a segment without samples is never chosen.
-    let mut means = [[0i64; 3]; MAX_SEGMENTS];
-    for s in 0..segments.min(MAX_SEGMENTS) {
+    for s in 0..segments {
         let c = counts[s];
         for k in 0..3 {
             means[s][k] = (sums[s][k] + c / 2).checked_div(c).unwrap_or(0) as i64;
@@ -447,7 +483,7 @@ pub fn detect_single(
     out: &mut [u16],
 ) -> Result<(), Error> {
     let (w, h) = (rgb.width(), rgb.height());
-    if w > MAX_SIDE || h > MAX_SIDE {
+    if too_large(w, h) {
         return Err(Error::ParameterOutOfRange);
     }
     if config.sharpen > 2 {
@@ -558,11 +594,13 @@ fn bilinear(
     at: impl Fn(usize, usize) -> u64,
 ) -> u64 {
     // Source coordinate (x + 1/2) · s / d − 1/2 in Q16.16, clamped to the image.
+    // In u64: the products overflow a 32-bit usize for large frames.
     let pos = |x: usize, s: usize, d: usize| {
-        let p = (((2 * x + 1) * s) << 16) / (2 * d.max(1));
-        let p = p.saturating_sub(1 << 15).min((s.saturating_sub(1)) << 16);
-        let i0 = p >> 16;
-        (i0, (i0 + 1).min(s.saturating_sub(1)), (p & 0xFFFF) as u64)
+        let (x, s64, d) = (x as u64, s as u64, d.max(1) as u64);
+        let p = (((2 * x + 1) * s64) << 16) / (2 * d);
+        let p = p.saturating_sub(1 << 15).min(s64.saturating_sub(1) << 16);
+        let i0 = (p >> 16) as usize;
+        (i0, (i0 + 1).min(s.saturating_sub(1)), p & 0xFFFF)
     };
     let (x0, x1, fx) = pos(x, sw, dw);
     let (y0, y1, fy) = pos(y, sh, dh);
@@ -583,7 +621,7 @@ pub fn detect(
     out: &mut [u16],
 ) -> Result<(), Error> {
     let (w, h) = (rgb.width(), rgb.height());
-    if w > MAX_SIDE || h > MAX_SIDE || config.sharpen > 2 {
+    if too_large(w, h) || config.sharpen > 2 {
         return Err(Error::ParameterOutOfRange);
     }
     let n = w * h;

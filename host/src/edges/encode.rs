@@ -292,4 +292,60 @@ mod tests {
         assert!(encode(&f).is_err());
         assert!(bundle(&tiny()).is_ok());
     }
+
+    /// Every field the core parser validates, damaged one at a time in an encoded section,
+    /// gives `Malformed` with the matching reason.
+    #[test]
+    fn core_parser_rejects_each_inconsistency() {
+        use tod_core::edge_forest::EdgeForestModel;
+        use tod_core::ModelError;
+        let good = encode(&tiny()).unwrap();
+        let m = EdgeForestModel::parse(&good).unwrap();
+        assert_eq!((m.trees(), m.nodes(), m.leaves(), m.out()), (1, 3, 2, 16));
+        assert_eq!(m.bands(0, 0, 1), &[0, 17]);
+        assert_eq!(m.bands(1, 0, 3), &[255, 1]);
+        assert_eq!(m.segments(1), 2);
+        assert_eq!(m.walk(0, |f| if f == 5 { -4 } else { 0 }), 0);
+        assert_eq!(m.walk(0, |_| -3), 1);
+        let put = |at: usize, v: u32| {
+            let mut b = good.clone();
+            b[at..at + 4].copy_from_slice(&v.to_le_bytes());
+            b
+        };
+        let why = |b: &[u8]| match EdgeForestModel::parse(b) {
+            Err(ModelError::Malformed { tag, what }) => {
+                assert_eq!(&tag, b"EDGF");
+                what
+            }
+            other => panic!("{other:?}"),
+        };
+        assert!(why(&put(0, 2)).contains("version"));
+        assert!(why(&put(4, 2)).contains("channel format"));
+        assert!(why(&put(28, 4)).contains("length"));
+        assert!(why(&put(52, 2)).contains("tree starts"));
+        assert!(why(&put(64, 2)).contains("child"));
+        assert!(why(&put(64, 0x8000_0000)).contains("child"));
+        assert!(why(&put(56, FEATURES as u32)).contains("feature"));
+        assert!(why(&put(68, 2)).contains("leaf index"));
+        assert!(why(&put(96, 9)).contains("band offsets"));
+        assert!(why(&put(116, 4)).contains("band offsets"));
+        let mut b = good.clone();
+        b[120] = 0;
+        assert!(why(&b).contains("segment"));
+        let mut b = good.clone();
+        b[122 + 7] = 1;
+        assert!(why(&b).contains("label"));
+        // Pool bytes are < 256 = g², so with g = 16 every value is valid; with g = 8 not.
+        let mut f = tiny();
+        f.shape.out = 8;
+        for l in &mut f.leaves {
+            l.segmentation.truncate(64);
+            l.bands[0].retain(|&p| p < 64);
+        }
+        let mut b = encode(&f).unwrap();
+        let n = b.len();
+        b[n - 1] = 64;
+        assert!(why(&b).contains("outside the output patch"));
+        assert!(why(&good[..47]).contains("header"));
+    }
 }

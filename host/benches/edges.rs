@@ -1,0 +1,63 @@
+//! Speed of the fixed-point edge detector (`tod_core::edge_forest::detect`): frames per second
+//! at BSDS size (481x321) and Mpixel/s at Lost and Found size (2048x1024), with a synthetic
+//! forest of realistic depth (8 trees of depth 12, 4 evaluated per location) until a trained
+//! model exists. Not a test: nothing asserts a time.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use std::hint::black_box;
+use tod_core::edge_forest::{detect, detect_scratch_len, EdgeConfig, EdgeForestModel};
+use tod_core::ImageView;
+use tod_host::edges::encode;
+use tod_host::reference::edges::synthetic_forest;
+
+fn frame(w: usize, h: usize) -> Vec<[u8; 3]> {
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let v = (60 + (y * 120) / h + if (x / 40 + y / 30) % 3 == 0 { 70 } else { 0 }) as u8;
+            let n = ((i as u32).wrapping_mul(2_654_435_761) >> 28) as u8;
+            [v.saturating_add(n), v, v / 2 + 40]
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let sample = frame(160, 120);
+    let forest = synthetic_forest(5, 8, 12, &sample, 160, 120);
+    let bytes = encode::encode(&forest).expect("encodes");
+    let model = EdgeForestModel::parse(&bytes).expect("parses");
+    let mut g = c.benchmark_group("edges");
+    g.sample_size(10);
+    for &(w, h, name) in &[(481usize, 321usize, "481x321"), (2048, 1024, "2048x1024")] {
+        let rgb = frame(w, h);
+        let view = ImageView::new(&rgb, w, h).expect("view");
+        for (tag, cfg) in [
+            ("sharpen2", EdgeConfig::default()),
+            (
+                "sharpen0",
+                EdgeConfig {
+                    sharpen: 0,
+                    ..EdgeConfig::default()
+                },
+            ),
+        ] {
+            let mut scratch = vec![0u8; detect_scratch_len(&cfg, w, h)];
+            let mut out = vec![0u16; w * h];
+            g.throughput(if w > 1000 {
+                Throughput::Elements((w * h) as u64)
+            } else {
+                Throughput::Elements(1)
+            });
+            g.bench_function(format!("{name}/{tag}"), |b| {
+                b.iter(|| {
+                    detect(&model, &cfg, view, &mut scratch, &mut out).expect("detects");
+                    black_box(&out);
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
