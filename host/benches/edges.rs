@@ -40,6 +40,13 @@ fn bench(c: &mut Criterion) {
                     ..EdgeConfig::default()
                 },
             ),
+            (
+                "sharpen2-unthinned",
+                EdgeConfig {
+                    thin: false,
+                    ..EdgeConfig::default()
+                },
+            ),
         ] {
             let mut scratch = vec![0u8; detect_scratch_len(&cfg, w, h)];
             let mut out = vec![0u16; w * h];
@@ -56,6 +63,18 @@ fn bench(c: &mut Criterion) {
             });
         }
     }
+    // The channel stage alone on the padded BSDS-size frame, for the split of the time.
+    let (pw, ph) = tod_core::edge_forest::pad::padded_size(481, 321);
+    let rgb = frame(pw, ph);
+    let view = ImageView::new(&rgb, pw, ph).expect("view");
+    let mut scratch = vec![0u8; tod_core::channels::scratch_len(pw, ph)];
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("481x321/channels-only", |b| {
+        b.iter(|| {
+            let c = tod_core::channels::compute(view, &mut scratch).expect("channels");
+            black_box(c.reg.len());
+        })
+    });
     g.finish();
 }
 
