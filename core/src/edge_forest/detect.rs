@@ -357,11 +357,13 @@ fn sharpen_leaf(
     let n = pw * ph;
     let src = model.segmentation(leaf);
     seg[..src.len()].copy_from_slice(src);
-    let px = |i: usize, j: usize, k: usize| {
-        colour
-            .get(k * n + window + i * pw + j)
-            .map_or(0, |&v| u64::from(v))
+    // The window's rows of the three colour planes (empty, so reading 0, if ever outside).
+    let plane = |k: usize| {
+        let start = k * n + window;
+        colour.get(start..start + (g - 1) * pw + g).unwrap_or(&[])
     };
+    let planes = [plane(0), plane(1), plane(2)];
+    let px = |i: usize, j: usize, k: usize| planes[k].get(i * pw + j).map_or(0, |&v| i64::from(v));
     let segments = segments.min(MAX_SEGMENTS);
     let SegmentStats {
         sums,
@@ -376,7 +378,7 @@ fn sharpen_leaf(
             let s = usize::from(seg[i * g + j]);
             counts[s] += 1;
             for (k, sum) in sums[s].iter_mut().enumerate() {
-                *sum += px(i, j, k);
+                *sum += px(i, j, k) as u64;
             }
         }
     }
@@ -390,7 +392,7 @@ fn sharpen_leaf(
     for &p in model.bands(leaf, 0, usize::from(sharpen).min(BANDS)) {
         let p = usize::from(p);
         let (i, j) = (p / g, p % g);
-        let v = [0, 1, 2].map(|k| px(i, j, k) as i64);
+        let v = [0, 1, 2].map(|k| px(i, j, k));
         let mut best: Option<(i64, u8)> = None;
         let neighbours = [
             (j > 0).then(|| p - 1),
