@@ -988,6 +988,39 @@ mod tests {
         );
     }
 
+    /// A forest of output side `g`: one split on a random feature into two leaves with random
+    /// two-label segmentations, `per` trees per location out of 3.
+    fn small_forest(g: usize, per: u16, rng: &mut Rng) -> EdgeForest {
+        let leaf = |rng: &mut Rng| {
+            let segmentation: Vec<u8> = (0..g * g).map(|_| rng.below(2) as u8).collect();
+            Leaf {
+                segments: 2,
+                bands: bands_of(&segmentation, g),
+                segmentation,
+            }
+        };
+        let tree = |rng: &mut Rng, t: u32| {
+            vec![
+                Node::Split {
+                    feature: rng.below(FEATURES as u64) as u32,
+                    threshold: rng.below(2000) as i32 - 1000,
+                    left: 1,
+                },
+                Node::Leaf(2 * t),
+                Node::Leaf(2 * t + 1),
+            ]
+        };
+        EdgeForest {
+            shape: ForestShape {
+                out: g as u16,
+                trees_per_location: per,
+                ..ForestShape::default()
+            },
+            trees: (0..3).map(|t| tree(rng, t)).collect(),
+            leaves: (0..6).map(|_| leaf(rng)).collect(),
+        }
+    }
+
     /// A tiny valid forest for the robustness properties.
     fn tiny_forest() -> EdgeForest {
         let rgb = test_frame(40, 36, 1);
@@ -1034,10 +1067,14 @@ mod tests {
             sharpen in 0u8..4, multiscale in any::<bool>(), thin in any::<bool>(),
             short in any::<bool>(),
         ) {
-            let forest = tiny_forest();
+            let mut rng = Rng::new(seed);
+            let forest = match seed % 3 {
+                0 => tiny_forest(),
+                1 => small_forest(8, 2, &mut rng),
+                _ => small_forest(2 * (1 + rng.below(8) as usize), 3, &mut rng),
+            };
             let bytes = encode::encode(&forest).unwrap();
             let model = parse(&bytes);
-            let mut rng = Rng::new(seed);
             let rgb: Vec<[u8; 3]> = (0..w * h)
                 .map(|_| std::array::from_fn(|_| rng.below(256) as u8))
                 .collect();
