@@ -270,6 +270,16 @@ pub fn votes(
     let margin = (IMAGE_PATCH - g) / 2;
     let mut seg = [0u8; MAX_OUT * MAX_OUT];
     let mut stats = SegmentStats::new();
+    // Row and column of every window pixel: g is only known at run time, and a division per
+    // edge pixel is a measurable part of the frame.
+    let mut rc = [[0u8; 2]; MAX_OUT * MAX_OUT];
+    for (p, x) in rc.iter_mut().enumerate().take(g * g) {
+        *x = [(p / g) as u8, (p % g) as u8];
+    }
+    let at_rc = |p: usize| {
+        rc.get(p)
+            .map_or((0, 0), |x| (usize::from(x[0]), usize::from(x[1])))
+    };
     for r in 0..gh {
         for c in 0..gw {
             let base = r * cw + c;
@@ -283,7 +293,7 @@ pub fn votes(
                 });
                 if sharpen == 0 {
                     for &p in model.bands(leaf, 0, 1) {
-                        let (i, j) = (usize::from(p) / g, usize::from(p) % g);
+                        let (i, j) = at_rc(usize::from(p));
                         if let Some(v) = votes.get_mut(e0 + i * vw + j) {
                             *v = v.saturating_add(1);
                         }
@@ -297,11 +307,12 @@ pub fn votes(
                 let window = (STRIDE * r + margin) * pw + STRIDE * c + margin;
                 sharpen_leaf(
                     model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg, &mut stats,
+                    &rc,
                 );
                 let s = &seg[..g * g];
                 for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
                     let p = usize::from(p);
-                    let (i, j) = (p / g, p % g);
+                    let (i, j) = at_rc(p);
                     let l = s[p];
                     let differs = (j > 0 && s[p - 1] != l)
                         || (j + 1 < g && s[p + 1] != l)
@@ -352,6 +363,7 @@ fn sharpen_leaf(
     sharpen: u8,
     seg: &mut [u8; MAX_OUT * MAX_OUT],
     stats: &mut SegmentStats,
+    rc: &[[u8; 2]; MAX_OUT * MAX_OUT],
 ) {
     let g = model.out();
     let n = pw * ph;
@@ -391,18 +403,37 @@ fn sharpen_leaf(
     }
     for &p in model.bands(leaf, 0, usize::from(sharpen).min(BANDS)) {
         let p = usize::from(p);
-        let (i, j) = (p / g, p % g);
-        let v = [0, 1, 2].map(|k| px(i, j, k));
-        let mut best: Option<(i64, u8)> = None;
+        let [i, j] = rc[p].map(usize::from);
         let neighbours = [
             (j > 0).then(|| p - 1),
             (j + 1 < g).then(|| p + 1),
             (i > 0).then(|| p - g),
             (i + 1 < g).then(|| p + g),
         ];
+        let mut labels = [0u8; 4];
+        let mut k = 0;
         for q in neighbours.into_iter().flatten() {
-            let s = seg[q];
-            if best.is_some_and(|b| b.1 == s) || counts[usize::from(s)] == 0 {
+            labels[k] = seg[q];
+            k += 1;
+        }
+        let labels = &labels[..k];
+        let Some(&first) = labels.first() else {
+            continue;
+        };
+        // One neighbouring label (the common case away from the boundary): it wins if it has
+        // samples, with no distance to compute.
+        if labels.iter().all(|&l| l == first) {
+            if counts[usize::from(first)] > 0 {
+                seg[p] = first;
+            }
+            continue;
+        }
+        let v = [0, 1, 2].map(|k| px(i, j, k));
+        let mut best: Option<(i64, u8)> = None;
+        for (n, &s) in labels.iter().enumerate() {
+            // A label seen before cannot win again (the best distance only decreases), and a
+            // segment without samples is never chosen.
+            if labels[..n].contains(&s) || counts[usize::from(s)] == 0 {
                 continue;
             }
             let m = means[usize::from(s)];
