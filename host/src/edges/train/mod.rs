@@ -15,8 +15,6 @@ pub mod grow;
 pub mod labels;
 pub mod sample;
 
-mod edgf;
-
 use crate::dataset::bsds::Bsds;
 use crate::dataset::laf;
 use crate::dataset::layout::FramePaths;
@@ -386,7 +384,7 @@ pub fn train(
 
 /// The `EDGF` section bytes of a forest (see `docs/model-format.md`).
 pub fn encode(forest: &EdgeForest) -> Result<Vec<u8>> {
-    edgf::encode(forest)
+    crate::edges::encode::encode(forest)
 }
 
 #[cfg(test)]

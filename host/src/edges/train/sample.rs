@@ -186,7 +186,7 @@ pub fn sample_image(
     trees: &[TreeRequest],
     quota: Quota,
 ) -> Result<Vec<Chunk>> {
-    let padded = pad_frame(img);
+    let padded = pad_frame(img)?;
     let (pw, ph) = (padded.width() as usize, padded.height() as usize);
     let px: Vec<[u8; 3]> = padded.pixels().map(|p| p.0).collect();
     let view = ImageView::new(&px, pw, ph).map_err(|e| anyhow!("padded frame: {e}"))?;
@@ -289,7 +289,7 @@ mod tests {
         // Positives hold the split; the left part (if any) is 0.
         assert!(c.labels[..2].iter().all(|l| l[0] == 0 && l[G - 1] <= 1));
         // Features equal the core's `value` at the documented channel corner.
-        let padded = pad_frame(&img);
+        let padded = pad_frame(&img).unwrap();
         let px: Vec<[u8; 3]> = padded.pixels().map(|p| p.0).collect();
         let view = ImageView::new(&px, padded.width() as usize, padded.height() as usize).unwrap();
         let mut scratch = vec![0u8; channels::scratch_len(view.width(), view.height())];
