@@ -23,7 +23,14 @@ fn every_command_has_help() {
         .filter_map(|l| l.split_whitespace().next().map(str::to_string))
         .filter(|c| c != "help")
         .collect();
-    for expected in ["synth", "eval", "eval-edges", "edges-baseline"] {
+    for expected in [
+        "synth",
+        "eval",
+        "eval-edges",
+        "edges-baseline",
+        "train-edges",
+        "edges",
+    ] {
         assert!(
             commands.iter().any(|c| c == expected),
             "`tod --help` lists no `{expected}`: {commands:?}"
