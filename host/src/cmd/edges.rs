@@ -4,9 +4,15 @@
 //! (or one file) and writes `<file stem>.png`, a 16-bit grey edge map in the core's Q0.16
 //! format (brighter = stronger; strengths ≥ 1 saturate at 65535), the input `tod eval-edges`
 //! reads.
+//!
+//! With `--float` the host's f64 reference (`reference::edges::detect_float`) runs instead of
+//! the core, with the same options, and its maps are written in the same format (rounded to
+//! Q0.16, saturating at 65535), so the two can be scored side by side.
 
+use crate::edges::model::EdgeForest;
 use crate::imageio::{self, Gray16Image};
 use crate::output::prepare_dir;
+use crate::reference::edges as reference;
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args as ClapArgs;
 use rayon::prelude::*;
@@ -37,6 +43,11 @@ pub struct Args {
     /// Average over the scales 1/2, 1 and 2 (about 5x slower).
     #[arg(long)]
     pub multiscale: bool,
+    /// Run the f64 float reference of every stage (host `reference::edges`) instead of the
+    /// fixed-point core, with the same options and output format (slower; for measuring the
+    /// core against it).
+    #[arg(long)]
+    pub float: bool,
     /// Write into a non-empty output folder, overwriting files of the same name.
     #[arg(long)]
     pub force: bool,
@@ -98,6 +109,31 @@ pub fn edge_map(
     Gray16Image::from_raw(img.width(), img.height(), out).context("edge map size")
 }
 
+/// The float reference's edge map of one RGB image, in the core's output format: Q0.16,
+/// rounded, saturating at 65535.
+pub fn float_edge_map(
+    forest: &EdgeForest,
+    config: &EdgeConfig,
+    img: &image::RgbImage,
+) -> Result<Gray16Image> {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let px: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+    let e = reference::detect_float(
+        forest,
+        &px,
+        w,
+        h,
+        config.sharpen,
+        config.multiscale,
+        config.thin,
+    );
+    let out =
+        e.v.iter()
+            .map(|&v| (v * 65536.0).round().clamp(0.0, 65535.0) as u16)
+            .collect();
+    Gray16Image::from_raw(img.width(), img.height(), out).context("edge map size")
+}
+
 /// Runs `tod edges`.
 pub fn run(args: Args) -> Result<()> {
     let bytes = read_model(&args.model)?;
@@ -112,12 +148,16 @@ pub fn run(args: Args) -> Result<()> {
         thin: args.thin,
         ..EdgeConfig::default()
     };
+    let forest = args.float.then(|| reference::forest_of_model(&model));
     let start = Instant::now();
     let pb = crate::progress::bar(files.len() as u64, "edges");
     files.par_iter().try_for_each(|file| -> Result<()> {
         let img = imageio::read_rgb8(file, None)?;
-        let edges =
-            edge_map(&model, &config, &img).with_context(|| format!("{}", file.display()))?;
+        let edges = match &forest {
+            Some(forest) => float_edge_map(forest, &config, &img),
+            None => edge_map(&model, &config, &img),
+        }
+        .with_context(|| format!("{}", file.display()))?;
         let stem = file
             .file_stem()
             .and_then(|s| s.to_str())
@@ -128,8 +168,13 @@ pub fn run(args: Args) -> Result<()> {
     })?;
     pb.finish_and_clear();
     println!(
-        "wrote {} edge maps to {} in {:.1} s",
+        "wrote {} {} edge maps to {} in {:.1} s",
         files.len(),
+        if args.float {
+            "float reference"
+        } else {
+            "fixed-point"
+        },
         args.out.display(),
         start.elapsed().as_secs_f64()
     );
@@ -157,6 +202,7 @@ mod tests {
             thin: true,
             sharpen: 2,
             multiscale: false,
+            float: false,
             force: false,
         }
     }
@@ -206,6 +252,68 @@ mod tests {
             run(args(&foreign, &input, &dir.join("o4"))).unwrap_err()
         );
         assert!(e.contains("a.png") && e.contains("magic"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// `--float` writes maps of the image's size, close to the core's on a small frame with a
+    /// small synthetic forest (which, with thresholds drawn from the frame's own features, is a
+    /// worst case for split flips); the forest read back from the model is the encoded one.
+    #[test]
+    fn float_reference_writes_maps_close_to_the_core() {
+        let dir = temp("float");
+        let (w, h) = (48u32, 40u32);
+        let img = image::RgbImage::from_fn(w, h, |x, y| {
+            let d = (x as i32 - 30).pow(2) + (y as i32 - 18).pow(2) < 80;
+            let v = if x > 16 { 200 } else { 40 } - if d { 90 } else { 0 };
+            image::Rgb([v as u8, (y * 4) as u8, 100])
+        });
+        let input = dir.join("in");
+        std::fs::create_dir_all(&input).unwrap();
+        img.save(input.join("a.png")).unwrap();
+        let px: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+        let forest = synthetic_forest(5, 4, 4, &px, w as usize, h as usize);
+        let model = dir.join("m.todm");
+        encode::write_bundle(&forest, &model).unwrap();
+        let bytes = read_model(&model).unwrap();
+        let bundle = Bundle::parse(&bytes).unwrap();
+        let parsed = EdgeForestModel::from_bundle(&bundle).unwrap();
+        assert_eq!(reference::forest_of_model(&parsed), forest);
+        for thin in [false, true] {
+            let run_with = |float: bool| {
+                let out = dir.join(format!("out-{thin}-{float}"));
+                run(Args {
+                    float,
+                    thin,
+                    ..args(&model, &input, &out)
+                })
+                .unwrap();
+                imageio::read_gray16(&out.join("a.png"), Some((w, h))).unwrap()
+            };
+            let (fixed, float) = (run_with(false), run_with(true));
+            assert_eq!(float.dimensions(), (w, h));
+            let n = (w * h) as f64;
+            let diff: Vec<f64> = fixed
+                .pixels()
+                .zip(float.pixels())
+                .map(|(a, b)| (f64::from(a.0[0]) - f64::from(b.0[0])).abs() / 65536.0)
+                .collect();
+            let mean = diff.iter().sum::<f64>() / n;
+            assert!(float.pixels().any(|p| p.0[0] > 0));
+            if thin {
+                let flips = fixed
+                    .pixels()
+                    .zip(float.pixels())
+                    .filter(|(a, b)| (a.0[0] > 0) != (b.0[0] > 0))
+                    .count();
+                assert!(
+                    flips as f64 <= 0.1 * n,
+                    "thin: {flips} of {n} pixels differ"
+                );
+            } else {
+                let max = diff.iter().copied().fold(0.0, f64::max);
+                assert!(mean <= 5e-3 && max <= 0.06, "mean {mean}, max {max}");
+            }
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

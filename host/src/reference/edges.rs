@@ -15,6 +15,7 @@ use crate::edges::model::{EdgeForest, ForestShape, Leaf, Node};
 use crate::rng::Rng;
 use std::f64::consts::PI;
 use tod_core::edge_forest::features::{tap, Tap, FEATURES, PIXEL_FEATURES};
+use tod_core::edge_forest::model::EdgeForestModel;
 use tod_core::edge_forest::pad::{padded_size, symmetric, PAD};
 
 /// Real-unit scale of channel `z` (LSB per unit).
@@ -405,6 +406,67 @@ pub fn nms(e: &Plane, o: &Plane, r: i32, s: usize, m: f64) -> Plane {
         }
     }
     Plane { w, h, v: out }
+}
+
+/// The forest of a parsed `EDGF` section as plain data, for the float reference to run: node
+/// children become indices inside their tree, leaves keep their global indices, bands are
+/// copied from the edge-pixel pool.
+pub fn forest_of_model(model: &EdgeForestModel<'_>) -> EdgeForest {
+    let trees = (0..model.trees())
+        .map(|t| {
+            let (a, b) = (model.tree_start(t), model.tree_start(t + 1));
+            (a..b)
+                .map(|i| {
+                    let n = model.node(i);
+                    if n.child == 0 {
+                        Node::Leaf(n.a)
+                    } else {
+                        Node::Split {
+                            feature: n.a,
+                            threshold: n.threshold,
+                            left: n.child - a as u32,
+                        }
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let leaves = (0..model.leaves())
+        .map(|l| Leaf {
+            segments: model.segments(l),
+            segmentation: model.segmentation(l).to_vec(),
+            bands: std::array::from_fn(|b| model.bands(l, b, b + 1).to_vec()),
+        })
+        .collect();
+    EdgeForest {
+        shape: ForestShape {
+            out: model.out() as u16,
+            trees_per_location: model.trees_per_location() as u16,
+            ..ForestShape::default()
+        },
+        trees,
+        leaves,
+    }
+}
+
+/// The full float pipeline of `tod_core::edge_forest::detect`: the edge map of one scale or
+/// the multiscale average, then, with `thin`, orientation and non-maximum suppression (r = 1,
+/// s = 5, m = 1.01). Values are unbounded (they can exceed 1 where almost every tree votes).
+pub fn detect_float(
+    forest: &EdgeForest,
+    rgb: &[[u8; 3]],
+    w: usize,
+    h: usize,
+    sharpen: u8,
+    multiscale: bool,
+    thin: bool,
+) -> Plane {
+    let e = edge_map(forest, rgb, w, h, sharpen, multiscale);
+    if !thin {
+        return e;
+    }
+    let o = orientation(&e);
+    nms(&e, &o, 1, 5, 1.01)
 }
 
 /// Bands of a g x g segmentation: band 0 the pixels with a 4-neighbour of another label (the
