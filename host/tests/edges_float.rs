@@ -65,6 +65,9 @@ struct Stages {
     nms_differ: f64,
     nms_flips: usize,
     nms_edges: usize,
+    /// Of those, the pixels where the stronger of the two values is ≥ 0.01 (the benchmark's
+    /// lowest threshold).
+    nms_strong_flips: usize,
     /// The core's unthinned and thinned maps (for the pictures).
     fixed_e: Vec<u16>,
     fixed_t: Vec<u16>,
@@ -131,6 +134,11 @@ fn stages(
         .filter(|(&q, &f)| (q > 0) != on(f))
         .count();
     let nms_edges = rt.v.iter().filter(|&&f| on(f)).count();
+    let nms_strong_flips = fixed_t
+        .iter()
+        .zip(&rt.v)
+        .filter(|(&q, &f)| (q > 0) != on(f) && (f64::from(q) / 65536.0).max(f) >= 0.01)
+        .count();
     Stages {
         votes_differ,
         vote_diff_mean,
@@ -140,6 +148,7 @@ fn stages(
         nms_differ: nms_flips as f64 / (w * h) as f64,
         nms_flips,
         nms_edges,
+        nms_strong_flips,
         fixed_e,
         fixed_t,
     }
@@ -147,7 +156,7 @@ fn stages(
 
 fn report(name: &str, s: &Stages) -> String {
     format!(
-        "{name}: votes differ at {:.3} % of vote pixels (|diff| mean {:.2}, max {}), E mean {:.2e} max {:.2e}, NMS edge/non-edge differs at {:.3} % of pixels ({} of {} float edges)",
+        "{name}: votes differ at {:.3} % of vote pixels (|diff| mean {:.2}, max {}), E mean {:.2e} max {:.2e}, NMS edge/non-edge differs at {:.3} % of pixels ({} of {} float edges, {} with a value >= 0.01)",
         100.0 * s.votes_differ,
         s.vote_diff_mean,
         s.vote_diff_max,
@@ -155,7 +164,8 @@ fn report(name: &str, s: &Stages) -> String {
         s.e_max,
         100.0 * s.nms_differ,
         s.nms_flips,
-        s.nms_edges
+        s.nms_edges,
+        s.nms_strong_flips
     )
 }
 
