@@ -52,25 +52,113 @@ pub fn smooth(
             got: tmp.len(),
         });
     }
-    let r = radius as isize;
+    // Constant radii let the compiler unroll the taps and turn the division into a multiply;
+    // every path computes the same integer sums, so the output is identical.
+    match radius {
+        1 => passes::<1>(src, tmp, dst),
+        4 => passes::<4>(src, tmp, dst),
+        _ => passes_dyn(src, radius, tmp, dst),
+    }
+    Ok(())
+}
+
+/// Weight of tap `k` (0..=2r) of the radius-`r` kernel.
+const fn weight(r: usize, k: usize) -> u32 {
+    (if k <= r { k + 1 } else { 2 * r + 1 - k }) as u32
+}
+
+/// Horizontal pass of `row` into `out` for radius `R`: the clamped taps at the borders, the
+/// unrolled kernel in between.
+#[inline(always)]
+fn horizontal_row<const R: usize>(row: &[u16], out: &mut [u32]) {
+    let w = row.len().min(out.len());
+    let (row, out) = (&row[..w], &mut out[..w]);
+    let clamped = |x: usize| {
+        let mut acc = 0u32;
+        for k in 0..=2 * R {
+            let xx = (x + k).saturating_sub(R).min(w - 1);
+            acc += weight(R, k) * u32::from(row[xx]);
+        }
+        acc
+    };
+    if w <= 2 * R {
+        for (x, o) in out.iter_mut().enumerate() {
+            *o = clamped(x);
+        }
+        return;
+    }
+    for (x, o) in out.iter_mut().enumerate().take(R) {
+        *o = clamped(x);
+    }
+    for (o, win) in out[R..w - R].iter_mut().zip(row.windows(2 * R + 1)) {
+        let mut acc = 0u32;
+        for (k, &v) in win.iter().enumerate() {
+            acc += weight(R, k) * u32::from(v);
+        }
+        *o = acc;
+    }
+    for (x, o) in out.iter_mut().enumerate().skip(w - R) {
+        *o = clamped(x);
+    }
+}
+
+/// Both passes for a compile-time radius `R` (sums below 2^32 for R ≤ [`MAX_RADIUS`]).
+#[inline(always)]
+fn passes<const R: usize>(src: ImageView<'_, u16>, tmp: &mut [u32], dst: &mut [u16]) {
+    let (w, h) = (src.width(), src.height());
+    let ring = 2 * R + 1;
+    let norm = ((R + 1) * (R + 1) * (R + 1) * (R + 1)) as u32;
+    let horizontal = |y: usize, tmp: &mut [u32]| {
+        if let Some(row) = src.row(y) {
+            horizontal_row::<R>(row, &mut tmp[(y % ring) * w..(y % ring + 1) * w]);
+        }
+    };
+    for y in 0..=R.min(h - 1) {
+        horizontal(y, tmp);
+    }
+    for y in 0..h {
+        let ahead = y + R;
+        if ahead < h && ahead > R.min(h - 1) {
+            horizontal(ahead, tmp);
+        }
+        // The ring slots of rows y − R ..= y + R (clamped to the image), each exactly w long
+        // (9 slots: enough for the radii dispatched here, 1 and 4).
+        let rows: [&[u32]; 9] = core::array::from_fn(|k| {
+            if k > 2 * R {
+                return &[][..];
+            }
+            let yy = (y + k).saturating_sub(R).min(h - 1);
+            &tmp[(yy % ring) * w..(yy % ring + 1) * w]
+        });
+        let out = &mut dst[y * w..(y + 1) * w];
+        for (x, o) in out.iter_mut().enumerate() {
+            let mut acc = 0u32;
+            for (k, row) in rows.iter().enumerate().take(ring) {
+                acc += weight(R, k) * row[x];
+            }
+            *o = ((acc + norm / 2) / norm) as u16;
+        }
+    }
+}
+
+/// Both passes for a run-time radius (any radius up to [`MAX_RADIUS`]).
+fn passes_dyn(src: ImageView<'_, u16>, radius: usize, tmp: &mut [u32], dst: &mut [u16]) {
+    let (w, h) = (src.width(), src.height());
+    let ring = 2 * radius + 1;
     let norm = ((radius + 1) * (radius + 1)) as u64;
     let norm = norm * norm;
-
-    // Horizontal pass of source row `y` into ring slot `y mod ring`.
     let horizontal = |y: usize, tmp: &mut [u32]| {
         let Some(row) = src.row(y) else { return };
         let out = &mut tmp[(y % ring) * w..(y % ring + 1) * w];
         for (x, o) in out.iter_mut().enumerate() {
             let mut acc = 0u32;
-            for k in -r..=r {
-                let xx = (x as isize + k).clamp(0, w as isize - 1) as usize;
-                acc += (r + 1 - k.abs()) as u32 * u32::from(row[xx]);
+            for k in 0..ring {
+                let xx = (x + k).saturating_sub(radius).min(w - 1);
+                acc += weight(radius, k) * u32::from(row[xx]);
             }
             *o = acc;
         }
     };
-
-    // Rows 0..=r are needed before the first output row; rows above 0 replicate row 0.
     for y in 0..=radius.min(h - 1) {
         horizontal(y, tmp);
     }
@@ -82,14 +170,13 @@ pub fn smooth(
         let out = &mut dst[y * w..(y + 1) * w];
         for (x, o) in out.iter_mut().enumerate() {
             let mut acc = 0u64;
-            for k in -r..=r {
-                let yy = (y as isize + k).clamp(0, h as isize - 1) as usize;
-                acc += (r + 1 - k.abs()) as u64 * u64::from(tmp[(yy % ring) * w + x]);
+            for k in 0..ring {
+                let yy = (y + k).saturating_sub(radius).min(h - 1);
+                acc += u64::from(weight(radius, k)) * u64::from(tmp[(yy % ring) * w + x]);
             }
             *o = ((acc + norm / 2) / norm) as u16;
         }
     }
-    Ok(())
 }
 
 #[cfg(test)]
