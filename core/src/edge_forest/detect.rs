@@ -268,18 +268,26 @@ pub fn votes(
     let (trees, per_loc) = (model.trees(), model.trees_per_location());
     let at = |buf: &[u16], i: usize| buf.get(i).map_or(0, |&v| i32::from(v));
     let margin = (IMAGE_PATCH - g) / 2;
-    let mut seg = [0u8; MAX_OUT * MAX_OUT];
+    // The leaf's segmentation with a border of `OUTSIDE` labels (`G` = g + 2 wide), so that
+    // the four neighbours of every window pixel are plain loads.
+    let gg = g + 2;
+    let mut seg = [OUTSIDE; SEG_LEN];
     let mut stats = SegmentStats::new();
-    // Row and column of every window pixel: g is only known at run time, and a division per
-    // edge pixel is a measurable part of the frame.
-    let mut rc = [[0u8; 2]; MAX_OUT * MAX_OUT];
-    for (p, x) in rc.iter_mut().enumerate().take(g * g) {
-        *x = [(p / g) as u8, (p % g) as u8];
-    }
-    let at_rc = |p: usize| {
-        rc.get(p)
-            .map_or((0, 0), |x| (usize::from(x[0]), usize::from(x[1])))
+    // Per window pixel p (row i, column j), built once per frame (g and the strides are only
+    // known at run time, and a division per edge pixel is a measurable part of the frame):
+    // its vote-map offset i · vw + j, its colour-plane offset i · pw + j and its index in the
+    // bordered segmentation (i + 1) · G + j + 1. Indexed by the pool's byte, so no checks.
+    let mut tables = PixelTables {
+        vote: [0; MAX_SEGMENTS],
+        colour: [0; MAX_SEGMENTS],
+        seg: [0; MAX_SEGMENTS],
     };
+    for p in 0..g * g {
+        let (i, j) = (p / g, p % g);
+        tables.vote[p] = i * vw + j;
+        tables.colour[p] = i * pw + j;
+        tables.seg[p] = ((i + 1) * gg + j + 1) as u16;
+    }
     for r in 0..gh {
         for c in 0..gw {
             let base = r * cw + c;
@@ -293,8 +301,7 @@ pub fn votes(
                 });
                 if sharpen == 0 {
                     for &p in model.bands(leaf, 0, 1) {
-                        let (i, j) = at_rc(usize::from(p));
-                        if let Some(v) = votes.get_mut(e0 + i * vw + j) {
+                        if let Some(v) = votes.get_mut(e0 + tables.vote[usize::from(p)]) {
                             *v = v.saturating_add(1);
                         }
                     }
@@ -307,19 +314,20 @@ pub fn votes(
                 let window = (STRIDE * r + margin) * pw + STRIDE * c + margin;
                 sharpen_leaf(
                     model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg, &mut stats,
-                    &rc,
+                    &tables,
                 );
-                let s = &seg[..g * g];
                 for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
                     let p = usize::from(p);
-                    let (i, j) = at_rc(p);
-                    let l = s[p];
-                    let differs = (j > 0 && s[p - 1] != l)
-                        || (j + 1 < g && s[p + 1] != l)
-                        || (i > 0 && s[p - g] != l)
-                        || (i + 1 < g && s[p + g] != l);
-                    if differs {
-                        if let Some(v) = votes.get_mut(e0 + i * vw + j) {
+                    let q = usize::from(tables.seg[p]);
+                    let l = seg[q];
+                    // A neighbour outside the window never differs.
+                    let differs = |n: u8| n != l && n != OUTSIDE;
+                    if differs(seg[q - 1])
+                        || differs(seg[q + 1])
+                        || differs(seg[q - gg])
+                        || differs(seg[q + gg])
+                    {
+                        if let Some(v) = votes.get_mut(e0 + tables.vote[p]) {
                             *v = v.saturating_add(1);
                         }
                     }
@@ -328,6 +336,19 @@ pub fn votes(
         }
     }
     Ok(())
+}
+
+/// Label of the border around a bordered segmentation: labels are below the leaf's segment
+/// count, a byte, so never 255.
+const OUTSIDE: u8 = u8::MAX;
+/// Bytes of a bordered segmentation, (g + 2)² at most.
+const SEG_LEN: usize = (MAX_OUT + 2) * (MAX_OUT + 2);
+
+/// Per-window-pixel offsets (see [`votes`]), indexed by pool entry.
+struct PixelTables {
+    vote: [usize; MAX_SEGMENTS],
+    colour: [usize; MAX_SEGMENTS],
+    seg: [u16; MAX_SEGMENTS],
 }
 
 /// Per-segment colour sums, sample counts and means of one leaf (reused across leaves).
@@ -347,10 +368,10 @@ impl SegmentStats {
     }
 }
 
-/// Relabels leaf `leaf`'s segmentation into `seg` by colour (spec §2.4, sharpening): segment
-/// means from every other pixel of the smoothed colour under the window, then every pixel of
-/// bands `0..sharpen` takes the label of the 4-neighbour whose segment mean is closest to its
-/// colour (in pool order, in place, as the reference).
+/// Relabels leaf `leaf`'s segmentation into the bordered `seg` by colour (spec §2.4,
+/// sharpening): segment means from every other pixel of the smoothed colour under the window,
+/// then every pixel of bands `0..sharpen` takes the label of the 4-neighbour whose segment mean
+/// is closest to its colour (in pool order, in place, as the reference).
 #[allow(clippy::too_many_arguments)]
 fn sharpen_leaf(
     model: &EdgeForestModel<'_>,
@@ -361,36 +382,42 @@ fn sharpen_leaf(
     ph: usize,
     window: usize,
     sharpen: u8,
-    seg: &mut [u8; MAX_OUT * MAX_OUT],
+    seg: &mut [u8; SEG_LEN],
     stats: &mut SegmentStats,
-    rc: &[[u8; 2]; MAX_OUT * MAX_OUT],
+    tables: &PixelTables,
 ) {
     let g = model.out();
+    let gg = g + 2;
     let n = pw * ph;
     let src = model.segmentation(leaf);
-    seg[..src.len()].copy_from_slice(src);
+    for (i, row) in src.chunks_exact(g).enumerate().take(g) {
+        let at = (i + 1) * gg + 1;
+        seg[at..at + g].copy_from_slice(row);
+    }
     // The window's rows of the three colour planes (empty, so reading 0, if ever outside).
     let plane = |k: usize| {
         let start = k * n + window;
         colour.get(start..start + (g - 1) * pw + g).unwrap_or(&[])
     };
     let planes = [plane(0), plane(1), plane(2)];
-    let px = |i: usize, j: usize, k: usize| planes[k].get(i * pw + j).map_or(0, |&v| i64::from(v));
+    let px = |o: usize, k: usize| planes[k].get(o).map_or(0, |&v| i64::from(v));
     let segments = segments.min(MAX_SEGMENTS);
     let SegmentStats {
         sums,
         counts,
         means,
     } = stats;
-    // Only the leaf's own segments are reset: clearing all 256 per leaf would dominate.
+    // Only the leaf's own segments are reset: clearing all 256 per leaf would dominate. The
+    // count of `OUTSIDE` (never a label) stays 0.
     sums[..segments].fill([0; 3]);
     counts[..segments].fill(0);
     for i in (0..g).step_by(2) {
         for j in (0..g).step_by(2) {
-            let s = usize::from(seg[i * g + j]);
+            let s = usize::from(seg[(i + 1) * gg + j + 1]);
+            let o = i * pw + j;
             counts[s] += 1;
             for (k, sum) in sums[s].iter_mut().enumerate() {
-                *sum += px(i, j, k) as u64;
+                *sum += px(o, k) as u64;
             }
         }
     }
@@ -403,37 +430,31 @@ fn sharpen_leaf(
     }
     for &p in model.bands(leaf, 0, usize::from(sharpen).min(BANDS)) {
         let p = usize::from(p);
-        let [i, j] = rc[p].map(usize::from);
-        let neighbours = [
-            (j > 0).then(|| p - 1),
-            (j + 1 < g).then(|| p + 1),
-            (i > 0).then(|| p - g),
-            (i + 1 < g).then(|| p + g),
-        ];
-        let mut labels = [0u8; 4];
-        let mut k = 0;
-        for q in neighbours.into_iter().flatten() {
-            labels[k] = seg[q];
-            k += 1;
-        }
-        let labels = &labels[..k];
-        let Some(&first) = labels.first() else {
-            continue;
+        let q = usize::from(tables.seg[p]);
+        // Left, right, up, down; `OUTSIDE` for a neighbour outside the window.
+        let labels = [seg[q - 1], seg[q + 1], seg[q - gg], seg[q + gg]];
+        let first = if labels[0] != OUTSIDE {
+            labels[0]
+        } else if labels[1] != OUTSIDE {
+            labels[1]
+        } else {
+            labels[2]
         };
         // One neighbouring label (the common case away from the boundary): it wins if it has
         // samples, with no distance to compute.
-        if labels.iter().all(|&l| l == first) {
+        if labels.iter().all(|&l| l == first || l == OUTSIDE) {
             if counts[usize::from(first)] > 0 {
-                seg[p] = first;
+                seg[q] = first;
             }
             continue;
         }
-        let v = [0, 1, 2].map(|k| px(i, j, k));
+        let o = tables.colour[p];
+        let v = [0, 1, 2].map(|k| px(o, k));
         let mut best: Option<(i64, u8)> = None;
-        for (n, &s) in labels.iter().enumerate() {
-            // A label seen before cannot win again (the best distance only decreases), and a
-            // segment without samples is never chosen.
-            if labels[..n].contains(&s) || counts[usize::from(s)] == 0 {
+        for s in labels {
+            // Outside labels have no samples; a segment without samples is never chosen; a
+            // label seen before cannot win again (strictly smaller distance needed).
+            if counts[usize::from(s)] == 0 {
                 continue;
             }
             let m = means[usize::from(s)];
@@ -443,7 +464,7 @@ fn sharpen_leaf(
             }
         }
         if let Some((_, s)) = best {
-            seg[p] = s;
+            seg[q] = s;
         }
     }
 }
