@@ -288,16 +288,31 @@ pub fn votes(
         tables.colour[p] = i * pw + j;
         tables.seg[p] = ((i + 1) * gg + j + 1) as u16;
     }
+    // Read offsets of the pairwise features relative to their plane's patch corner (the same
+    // decoding as [`tap_offsets`], once per frame). Feature ids were validated at parse, so a
+    // pairwise id's channel is below `CHANNELS`.
+    let pair_at: [(usize, usize); PAIRS] = PAIR_CELLS.map(|[ra, ca, rb, cb]| {
+        (
+            usize::from(ra) * cw + usize::from(ca),
+            usize::from(rb) * cw + usize::from(cb),
+        )
+    });
     for r in 0..gh {
         for c in 0..gw {
             let base = r * cw + c;
             let e0 = STRIDE * r * vw + STRIDE * c;
             for t in 0..per_loc {
                 let tree = (((r + c) % 2) * per_loc + t) % trees;
-                let leaf = model.walk(tree, |f| match tap_offsets(f, cw, cn) {
-                    Some((false, a, _)) => at(ch.reg, base + a),
-                    Some((true, a, b)) => at(ch.sim, base + a) - at(ch.sim, base + b),
-                    None => 0,
+                let leaf = model.walk(tree, |f| {
+                    if f < PIXEL_FEATURES {
+                        let z = f / (PATCH * PATCH);
+                        let c = (f % (PATCH * PATCH)) / PATCH;
+                        return at(ch.reg, base + z * cn + (f % PATCH) * cw + c);
+                    }
+                    let g = f - PIXEL_FEATURES;
+                    let (a, b) = pair_at[g % PAIRS];
+                    let z = base + (g / PAIRS) * cn;
+                    at(ch.sim, z + a) - at(ch.sim, z + b)
                 });
                 if sharpen == 0 {
                     for &p in model.bands(leaf, 0, 1) {

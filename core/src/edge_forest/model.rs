@@ -271,15 +271,26 @@ impl<'a> EdgeForestModel<'a> {
     /// and returns the leaf index reached (0 for a tree past the end).
     #[inline]
     pub fn walk(&self, t: usize, mut value: impl FnMut(usize) -> i32) -> usize {
+        // The node records as one slice, so that a visit is one bounds check and a 12-byte
+        // decode.
+        let nodes = self.bytes(self.nodes_at, NODE_LEN * self.nodes);
         let mut k = self.tree_start(t);
         // Every child index is greater than its node, so this ends within the tree's nodes.
         for _ in 0..self.nodes {
-            let n = self.node(k);
-            if n.child == 0 {
-                return n.a as usize;
+            let Some(rec) = nodes
+                .get(NODE_LEN * k..)
+                .and_then(|r| r.first_chunk::<NODE_LEN>())
+            else {
+                return 0;
+            };
+            let a = u32::from_le_bytes([rec[0], rec[1], rec[2], rec[3]]);
+            let threshold = i32::from_le_bytes([rec[4], rec[5], rec[6], rec[7]]);
+            let child = u32::from_le_bytes([rec[8], rec[9], rec[10], rec[11]]);
+            if child == 0 {
+                return a as usize;
             }
-            let left = value(n.a as usize) < n.threshold;
-            k = n.child as usize + usize::from(!left);
+            let left = value(a as usize) < threshold;
+            k = child as usize + usize::from(!left);
         }
         0
     }
