@@ -334,13 +334,14 @@ pub fn votes(
                 for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
                     let p = usize::from(p);
                     let q = usize::from(tables.seg[p]);
-                    let l = seg[q];
+                    let at = |q: usize| seg[q & SEG_MASK];
+                    let l = at(q);
                     // A neighbour outside the window never differs.
                     let differs = |n: u8| n != l && n != OUTSIDE;
-                    if differs(seg[q - 1])
-                        || differs(seg[q + 1])
-                        || differs(seg[q - gg])
-                        || differs(seg[q + gg])
+                    if differs(at(q - 1))
+                        || differs(at(q + 1))
+                        || differs(at(q - gg))
+                        || differs(at(q + gg))
                     {
                         if let Some(v) = votes.get_mut(e0 + tables.vote[p]) {
                             *v = v.saturating_add(1);
@@ -356,8 +357,11 @@ pub fn votes(
 /// Label of the border around a bordered segmentation: labels are below the leaf's segment
 /// count, a byte, so never 255.
 const OUTSIDE: u8 = u8::MAX;
-/// Bytes of a bordered segmentation, (g + 2)² at most.
-const SEG_LEN: usize = (MAX_OUT + 2) * (MAX_OUT + 2);
+/// Bytes of a bordered segmentation: a power of two above (g + 2)², so that an index masked
+/// with `SEG_LEN − 1` (a no-op for the indices used) needs no bounds check.
+const SEG_LEN: usize = ((MAX_OUT + 2) * (MAX_OUT + 2)).next_power_of_two();
+/// The mask of [`SEG_LEN`].
+const SEG_MASK: usize = SEG_LEN - 1;
 
 /// Per-window-pixel offsets (see [`votes`]), indexed by pool entry.
 struct PixelTables {
@@ -428,7 +432,7 @@ fn sharpen_leaf(
     counts[..segments].fill(0);
     for i in (0..g).step_by(2) {
         for j in (0..g).step_by(2) {
-            let s = usize::from(seg[(i + 1) * gg + j + 1]);
+            let s = usize::from(seg[((i + 1) * gg + j + 1) & SEG_MASK]);
             let o = i * pw + j;
             counts[s] += 1;
             for (k, sum) in sums[s].iter_mut().enumerate() {
@@ -447,7 +451,7 @@ fn sharpen_leaf(
         let p = usize::from(p);
         let q = usize::from(tables.seg[p]);
         // Left, right, up, down; `OUTSIDE` for a neighbour outside the window.
-        let labels = [seg[q - 1], seg[q + 1], seg[q - gg], seg[q + gg]];
+        let labels = [q - 1, q + 1, q - gg, q + gg].map(|n| seg[n & SEG_MASK]);
         let first = if labels[0] != OUTSIDE {
             labels[0]
         } else if labels[1] != OUTSIDE {
@@ -459,7 +463,7 @@ fn sharpen_leaf(
         // samples, with no distance to compute.
         if labels.iter().all(|&l| l == first || l == OUTSIDE) {
             if counts[usize::from(first)] > 0 {
-                seg[q] = first;
+                seg[q & SEG_MASK] = first;
             }
             continue;
         }
@@ -479,7 +483,7 @@ fn sharpen_leaf(
             }
         }
         if let Some((_, s)) = best {
-            seg[q] = s;
+            seg[q & SEG_MASK] = s;
         }
     }
 }
