@@ -1,14 +1,18 @@
 //! Speed of the fixed-point edge detector (`tod_core::edge_forest::detect`): frames per second
-//! at BSDS size (481x321) and Mpixel/s at Lost and Found size (2048x1024), with a synthetic
-//! forest of realistic depth (8 trees of depth 12, 4 evaluated per location) until a trained
-//! model exists. Not a test: nothing asserts a time.
+//! at BSDS size (481x321) and Mpixel/s at Lost and Found size (2048x1024), with the shipped
+//! trained forest (`models/edges-bsds.todm`, 8 trees, 4 evaluated per location) and a
+//! synthetic forest of 8 full trees of depth 12. Not a test: nothing asserts a time.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
+use tod_core::bundle::Bundle;
 use tod_core::edge_forest::{detect, detect_scratch_len, EdgeConfig, EdgeForestModel};
 use tod_core::ImageView;
 use tod_host::edges::encode;
 use tod_host::reference::edges::synthetic_forest;
+
+/// The shipped model, read at bench start.
+const TRAINED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/edges-bsds.todm");
 
 fn frame(w: usize, h: usize) -> Vec<[u8; 3]> {
     (0..w * h)
@@ -24,43 +28,59 @@ fn frame(w: usize, h: usize) -> Vec<[u8; 3]> {
 fn bench(c: &mut Criterion) {
     let sample = frame(160, 120);
     let forest = synthetic_forest(5, 8, 12, &sample, 160, 120);
-    let bytes = encode::encode(&forest).expect("encodes");
-    let model = EdgeForestModel::parse(&bytes).expect("parses");
+    let synthetic = encode::encode(&forest).expect("encodes");
+    let trained = std::fs::read(TRAINED).expect("reads the shipped model");
+    let bundle = Bundle::parse(&trained).expect("bundle");
+    let models = [
+        (
+            "synthetic",
+            EdgeForestModel::parse(&synthetic).expect("parses"),
+        ),
+        (
+            "trained",
+            EdgeForestModel::from_bundle(&bundle).expect("parses"),
+        ),
+    ];
     let mut g = c.benchmark_group("edges");
     g.sample_size(10);
-    for &(w, h, name) in &[(481usize, 321usize, "481x321"), (2048, 1024, "2048x1024")] {
-        let rgb = frame(w, h);
-        let view = ImageView::new(&rgb, w, h).expect("view");
-        for (tag, cfg) in [
-            ("sharpen2", EdgeConfig::default()),
-            (
-                "sharpen0",
-                EdgeConfig {
-                    sharpen: 0,
-                    ..EdgeConfig::default()
-                },
-            ),
-            (
-                "sharpen2-unthinned",
-                EdgeConfig {
-                    thin: false,
-                    ..EdgeConfig::default()
-                },
-            ),
-        ] {
-            let mut scratch = vec![0u8; detect_scratch_len(&cfg, w, h)];
-            let mut out = vec![0u16; w * h];
-            g.throughput(if w > 1000 {
-                Throughput::Elements((w * h) as u64)
-            } else {
-                Throughput::Elements(1)
-            });
-            g.bench_function(format!("{name}/{tag}"), |b| {
-                b.iter(|| {
-                    detect(&model, &cfg, view, &mut scratch, &mut out).expect("detects");
-                    black_box(&out);
-                })
-            });
+    for (model_name, model) in &models {
+        for &(w, h, name) in &[(481usize, 321usize, "481x321"), (2048, 1024, "2048x1024")] {
+            let rgb = frame(w, h);
+            let view = ImageView::new(&rgb, w, h).expect("view");
+            for (tag, cfg) in [
+                ("sharpen2", EdgeConfig::default()),
+                (
+                    "sharpen0",
+                    EdgeConfig {
+                        sharpen: 0,
+                        ..EdgeConfig::default()
+                    },
+                ),
+                (
+                    "sharpen2-unthinned",
+                    EdgeConfig {
+                        thin: false,
+                        ..EdgeConfig::default()
+                    },
+                ),
+            ] {
+                if w > 1000 && !cfg.thin {
+                    continue;
+                }
+                let mut scratch = vec![0u8; detect_scratch_len(&cfg, w, h)];
+                let mut out = vec![0u16; w * h];
+                g.throughput(if w > 1000 {
+                    Throughput::Elements((w * h) as u64)
+                } else {
+                    Throughput::Elements(1)
+                });
+                g.bench_function(format!("{model_name}/{name}/{tag}"), |b| {
+                    b.iter(|| {
+                        detect(model, &cfg, view, &mut scratch, &mut out).expect("detects");
+                        black_box(&out);
+                    })
+                });
+            }
         }
     }
     // The channel stage alone on the padded BSDS-size frame, for the split of the time.
