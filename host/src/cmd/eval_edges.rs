@@ -177,23 +177,9 @@ fn score_human(bsds: &Bsds, split: &str, ids: &[String], cfg: &Config) -> Result
         .par_iter()
         .map_init(Scratch::new, |s, id| {
             let maps = bsds.boundaries(split, id)?;
-            let mut total = Counts::default();
-            let mut n = 0;
-            if maps.len() >= 2 {
-                for k in 0..maps.len() {
-                    let others: Vec<&BoolMap> = maps
-                        .iter()
-                        .enumerate()
-                        .filter(|&(j, _)| j != k)
-                        .map(|(_, m)| m)
-                        .collect();
-                    let gt = GroundTruth::new(&others, cfg.max_dist)?;
-                    total.add(&gt.count_binary(&maps[k], cfg, s));
-                    n += 1;
-                }
-            }
+            let scored = GroundTruth::human(&maps, cfg, s)?;
             pb.inc(1);
-            Ok((total, n))
+            Ok(scored)
         })
         .collect::<Result<Vec<_>>>();
     pb.finish_and_clear();

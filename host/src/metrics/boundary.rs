@@ -267,6 +267,26 @@ impl GroundTruth {
         c
     }
 
+    /// The human figure of one image: each annotator's map scored as a binary detection
+    /// against the other annotators, counts summed; with the number of maps scored (0 when
+    /// the image has fewer than two annotators).
+    pub fn human(maps: &[BoolMap], cfg: &Config, s: &mut Scratch) -> Result<(Counts, usize)> {
+        let mut total = Counts::default();
+        if maps.len() < 2 {
+            return Ok((total, 0));
+        }
+        for (k, map) in maps.iter().enumerate() {
+            let others: Vec<&BoolMap> = maps
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != k)
+                .map(|(_, m)| m)
+                .collect();
+            total.add(&GroundTruth::new(&others, cfg.max_dist)?.count_binary(map, cfg, s));
+        }
+        Ok((total, maps.len()))
+    }
+
     /// Counts at every threshold of `cfg` for an edge map of values `0..=max_value`
     /// (row-major, the size of the ground truth).
     pub fn count_edges(
@@ -632,17 +652,7 @@ mod tests {
                 .par_iter()
                 .map_init(Scratch::new, |s, id| {
                     let maps = bsds.boundaries("test", id).unwrap();
-                    let mut h = Counts::default();
-                    for k in 0..maps.len() {
-                        let others: Vec<&BoolMap> = maps
-                            .iter()
-                            .enumerate()
-                            .filter(|&(j, _)| j != k)
-                            .map(|(_, m)| m)
-                            .collect();
-                        let gt = GroundTruth::new(&others, cfg.max_dist).unwrap();
-                        h.add(&gt.count_binary(&maps[k], &cfg, s));
-                    }
+                    let (h, _) = GroundTruth::human(&maps, &cfg, s).unwrap();
                     let img = bsds.load_image("test", id).unwrap();
                     let e = crate::cmd::edges_baseline::gradient_edges(&img, 2.0);
                     let refs: Vec<&BoolMap> = maps.iter().collect();
