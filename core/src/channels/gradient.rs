@@ -27,11 +27,47 @@ pub const ORIENTATIONS: usize = 4;
 const NORM_CONST_Q15: u32 = 328;
 
 /// Integer square root: the largest `r` with `r² ≤ n`.
+///
+/// A table of √ over the top 9-10 bits gives an estimate within about 2⁻⁸ (relative); one
+/// Newton step from any positive estimate lands at or above the root, and for the gradient's
+/// range (below 2⁴⁰) within a few units of it; the last loop steps down to the exact root.
 pub fn isqrt(n: u64) -> u64 {
     if n < 2 {
         return n;
     }
-    // Bit-by-bit method: exact and free of floating point.
+    let bits = 64 - n.leading_zeros();
+    // An even shift that leaves 9 or 10 bits: t in [256, 1024) (or n itself when small).
+    let shift = bits.saturating_sub(9) & !1;
+    let t = (n >> shift) as usize;
+    let top = SQRT_TABLE.get(t).map_or(1 << 13, |&v| u64::from(v));
+    // ⌈√(t + 1) · 2^(shift/2)⌉ or a little above; never 0.
+    let x0 = ((top << (shift / 2)) + 255) >> 8;
+    // floor((x + ⌊n / x⌋) / 2) ≥ ⌊√n⌋ for every x > 0 (AM-GM), so only steps down remain.
+    let mut x = (x0 + n / x0) >> 1;
+    while x.checked_mul(x).is_none_or(|s| s > n) {
+        x -= 1;
+    }
+    x
+}
+
+/// `⌈√(t + 1) · 256⌉` for t in [0, 1024): the estimate table of [`isqrt`].
+const SQRT_TABLE: [u16; 1024] = {
+    let mut table = [0u16; 1024];
+    let mut t = 0;
+    while t < 1024 {
+        let v = ((t as u64) + 1) << 16;
+        let r = isqrt_bitwise(v);
+        table[t] = if r * r < v { r + 1 } else { r } as u16;
+        t += 1;
+    }
+    table
+};
+
+/// Integer square root, bit by bit (exact, slow): builds [`SQRT_TABLE`] and checks [`isqrt`].
+const fn isqrt_bitwise(n: u64) -> u64 {
+    if n < 2 {
+        return n;
+    }
     let mut rem = n;
     let mut root = 0u64;
     let mut bit = 1u64 << ((63 - n.leading_zeros()) & !1);
@@ -224,6 +260,40 @@ mod tests {
             let r = isqrt(n);
             assert!(r * r <= n, "{n}");
             assert!((r + 1).checked_mul(r + 1).is_none_or(|s| s > n), "{n}");
+        }
+    }
+
+    #[test]
+    fn isqrt_matches_the_bitwise_root() {
+        let check = |n: u64| assert_eq!(isqrt(n), isqrt_bitwise(n), "{n}");
+        for n in 0..1 << 20 {
+            check(n);
+        }
+        // Squares and their neighbours up to 2^40 and beyond, every 2^k ± 1, a sampled range.
+        let mut r = 1u64;
+        while r < 1 << 21 {
+            for d in [-2i64, -1, 0, 1, 2] {
+                check((r * r).wrapping_add_signed(d));
+            }
+            r += 1 + r / 1024;
+        }
+        for r in [(1u64 << 32) - 1, 1 << 31, 3_037_000_499] {
+            for d in [-1i64, 0, 1] {
+                check((r * r).wrapping_add_signed(d));
+            }
+        }
+        for k in 1..64 {
+            for d in [-1i64, 0, 1] {
+                check((1u64 << k).wrapping_add_signed(d));
+            }
+        }
+        check(u64::MAX);
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        for _ in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            check(x >> (x % 40));
         }
     }
 
