@@ -82,17 +82,8 @@ fn stages(
 ) -> Stages {
     let sharpen = 2u8;
     // Votes: the core's stage functions on the core's padded frame.
+    let (v, _, _) = reference::core_votes(model, rgb, w, h, sharpen);
     let (padded, pw, ph) = reference::pad(rgb, w, h);
-    let pv = ImageView::new(&padded, pw, ph).unwrap();
-    let mut colour = vec![0u16; 3 * pw * ph];
-    let mut tmp = vec![0u32; tod_core::triangle::scratch_len(pw, 1)];
-    let mut plane = vec![0u16; pw * ph];
-    core_detect::smooth_rgb(pv, &mut tmp, &mut plane, &mut colour).unwrap();
-    let mut scratch = vec![0u8; tod_core::channels::scratch_len(pw, ph)];
-    let ch = tod_core::channels::compute(pv, &mut scratch).unwrap();
-    let (vw, vh) = core_detect::vote_size(pw, ph, model.out());
-    let mut v = vec![0u16; vw * vh];
-    core_detect::votes(model, &ch, &colour, sharpen, &mut v).unwrap();
     let rv = reference::votes(forest, &padded, pw, ph, sharpen);
     assert_eq!(rv.v.len(), v.len());
     let diffs: Vec<f64> =

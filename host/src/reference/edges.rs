@@ -582,6 +582,32 @@ pub fn synthetic_forest(
     forest
 }
 
+/// The core's vote stage on the core's padded frame, in host memory: the fixed-point side of
+/// the vote comparisons (`votes` above is the float side). Returns the votes and their size.
+pub fn core_votes(
+    model: &EdgeForestModel<'_>,
+    rgb: &[[u8; 3]],
+    w: usize,
+    h: usize,
+    sharpen: u8,
+) -> (Vec<u16>, usize, usize) {
+    use tod_core::edge_forest::detect as core_detect;
+    let (padded, pw, ph) = pad(rgb, w, h);
+    let pv = tod_core::ImageView::new(&padded, pw, ph).expect("padded frame");
+    let mut colour = vec![0u16; 3 * pw * ph];
+    if sharpen > 0 {
+        let mut tmp = vec![0u32; tod_core::triangle::scratch_len(pw, 1)];
+        let mut plane = vec![0u16; pw * ph];
+        core_detect::smooth_rgb(pv, &mut tmp, &mut plane, &mut colour).expect("colour");
+    }
+    let mut scratch = vec![0u8; tod_core::channels::scratch_len(pw, ph)];
+    let ch = tod_core::channels::compute(pv, &mut scratch).expect("channels");
+    let (vw, vh) = core_detect::vote_size(pw, ph, model.out());
+    let mut v = vec![0u16; vw * vh];
+    core_detect::votes(model, &ch, &colour, sharpen, &mut v).expect("votes");
+    (v, vw, vh)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -645,21 +671,7 @@ mod tests {
         sharpen: u8,
     ) -> (Vec<u16>, usize, usize) {
         let bytes = encode::encode(forest).unwrap();
-        let model = parse(&bytes);
-        let (padded, pw, ph) = pad(rgb, w, h);
-        let pv = ImageView::new(&padded, pw, ph).unwrap();
-        let mut colour = vec![0u16; 3 * pw * ph];
-        if sharpen > 0 {
-            let mut tmp = vec![0u32; tod_core::triangle::scratch_len(pw, 1)];
-            let mut plane = vec![0u16; pw * ph];
-            core_detect::smooth_rgb(pv, &mut tmp, &mut plane, &mut colour).unwrap();
-        }
-        let mut scratch = vec![0u8; tod_core::channels::scratch_len(pw, ph)];
-        let ch = tod_core::channels::compute(pv, &mut scratch).unwrap();
-        let (vw, vh) = core_detect::vote_size(pw, ph, model.out());
-        let mut v = vec![0u16; vw * vh];
-        core_detect::votes(&model, &ch, &colour, sharpen, &mut v).unwrap();
-        (v, vw, vh)
+        super::core_votes(&parse(&bytes), rgb, w, h, sharpen)
     }
 
     fn ascii(v: &[u16], w: usize, rows: usize, cols: usize) -> Vec<String> {
