@@ -26,8 +26,24 @@ fn temp(tag: &str) -> PathBuf {
     d
 }
 
-fn metrics(dir: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(dir.join("metrics.json")).unwrap()).unwrap()
+/// Runs `tod eval` on the test split into a fresh report folder; returns it and its metrics.
+fn eval(data: &Path, predictions: &Path, tag: &str) -> (PathBuf, Value) {
+    let report = temp(tag);
+    let arg = |p: &Path| p.to_str().unwrap().to_string();
+    let (d, p, r) = (arg(data), arg(predictions), arg(&report));
+    tod(&[
+        "eval",
+        "--dataset",
+        &d,
+        "--split",
+        "test",
+        "--predictions",
+        &p,
+        "--out",
+        &r,
+    ]);
+    let m = serde_json::from_slice(&std::fs::read(report.join("metrics.json")).unwrap()).unwrap();
+    (report, m)
 }
 
 #[test]
@@ -98,19 +114,7 @@ fn ground_truth_scores_perfectly_and_a_constant_map_scores_its_prior() {
         "the generator placed no obstacle in 6 frames"
     );
 
-    let report = temp("report-perfect");
-    tod(&[
-        "eval",
-        "--dataset",
-        data.to_str().unwrap(),
-        "--split",
-        "test",
-        "--predictions",
-        perfect.to_str().unwrap(),
-        "--out",
-        report.to_str().unwrap(),
-    ]);
-    let m = metrics(&report);
+    let (report, m) = eval(&data, &perfect, "report-perfect");
     for k in ["0.005", "0.01", "0.015", "0.02"] {
         assert_eq!(m["tpr_at_fpr"][k], 1.0, "TPR at FPR {k}");
     }
@@ -127,19 +131,7 @@ fn ground_truth_scores_perfectly_and_a_constant_map_scores_its_prior() {
 
     // A constant map ranks nothing: every pixel is one operating point, so precision there is
     // the obstacle share, AP equals it, and no box list means no instance metrics.
-    let report = temp("report-constant");
-    tod(&[
-        "eval",
-        "--dataset",
-        data.to_str().unwrap(),
-        "--split",
-        "test",
-        "--predictions",
-        constant.to_str().unwrap(),
-        "--out",
-        report.to_str().unwrap(),
-    ]);
-    let m = metrics(&report);
+    let (constant_report, m) = eval(&data, &constant, "report-constant");
     let prior = obstacle_px as f64 / (obstacle_px + free_px) as f64;
     assert!(
         (m["ap"].as_f64().unwrap() - prior).abs() < 1e-12,
@@ -149,7 +141,7 @@ fn ground_truth_scores_perfectly_and_a_constant_map_scores_its_prior() {
     assert_eq!(m["fpr95"], 1.0);
     assert!(m["recall_at_1000"].is_null());
 
-    for d in [data, perfect, constant] {
+    for d in [data, perfect, constant, report, constant_report] {
         let _ = std::fs::remove_dir_all(d);
     }
 }
