@@ -20,13 +20,24 @@
 #![forbid(unsafe_code)]
 
 pub mod arena;
+pub mod atomic_edges;
 pub mod bundle;
 pub mod channels;
+pub mod config;
 pub mod crc32;
+pub mod detector;
 pub mod edge_forest;
 pub mod error;
+pub mod fusion;
 pub mod image;
+pub mod layers;
+pub mod occlusion;
+pub mod prob_map;
+pub mod proposal_features;
+pub mod proposals;
 pub mod rect;
+pub mod regressor;
+pub mod superpixels;
 pub mod triangle;
 
 pub use error::{Error, ModelError};

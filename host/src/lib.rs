@@ -17,3 +17,4 @@ pub mod reference;
 pub mod report;
 pub mod rng;
 pub mod synth;
+pub mod train;

@@ -3,3 +3,9 @@
 
 pub mod channels;
 pub mod edges;
+pub mod occlusion;
+pub mod pipeline;
+pub mod prob_map;
+pub mod proposals;
+pub mod regressor;
+pub mod superpixels;

@@ -1,0 +1,1 @@
+//! The bundle's configuration section: frame size, camera, layers, thresholds.

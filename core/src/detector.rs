@@ -1,0 +1,1 @@
+//! The whole per-frame chain of stages.

@@ -1,0 +1,1 @@
+//! Obstacle-aware occlusion edges (spec §4). Filled in by the occlusion stage.

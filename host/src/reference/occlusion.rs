@@ -1,0 +1,1 @@
+//! Float reference of the occlusion-edge stage.

@@ -1,0 +1,1 @@
+//! Float reference of the edge-box proposal stage.

@@ -1,0 +1,1 @@
+//! Float reference of the proposal features and the regression forest.

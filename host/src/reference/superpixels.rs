@@ -1,0 +1,1 @@
+//! Float reference of the superpixel and atomic-edge stages.

@@ -1,0 +1,1 @@
+//! k-means pseudo-distance layers from training obstacles.

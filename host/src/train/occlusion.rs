@@ -1,0 +1,1 @@
+//! Training of the occlusion-edge classifier and its bundle section.

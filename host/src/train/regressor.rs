@@ -1,0 +1,1 @@
+//! Training of the proposal regression forest and its bundle section.
