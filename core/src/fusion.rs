@@ -75,12 +75,7 @@ pub fn accumulate(
 /// The fused map of a layer: its rectangle cut from `acc` (as in [`accumulate`]), resampled
 /// to working coordinates and normalised to a maximum of 65535 (**Q0.16**; an all-zero map
 /// stays zero). Returns the maximum before normalisation (**Q2.14**).
-pub fn extract(
-    acc: &[u16],
-    base: Rect,
-    layer: &LayerFrame,
-    out: &mut [u16],
-) -> Result<u16, Error> {
+pub fn extract(acc: &[u16], base: Rect, layer: &LayerFrame, out: &mut [u16]) -> Result<u16, Error> {
     let (ox, oy) = offset_in(base, layer.rect)?;
     let (bw, bh) = (base.w as usize, base.h as usize);
     if acc.len() < bw * bh {
@@ -96,7 +91,12 @@ pub fn extract(
             got: out.len(),
         });
     }
-    let view = ImageView::with_stride(&acc[oy * bw + ox..], layer.rect.w as usize, layer.rect.h as usize, bw)?;
+    let view = ImageView::with_stride(
+        &acc[oy * bw + ox..],
+        layer.rect.w as usize,
+        layer.rect.h as usize,
+        bw,
+    )?;
     let out = &mut out[..ww * wh];
     if layer.shift == 0 {
         for (y, o) in out.chunks_exact_mut(ww).enumerate() {
@@ -124,7 +124,10 @@ mod tests {
     fn nested_layers_sum_far_to_near() {
         // Frame 8x4; R_1 = whole frame, R_2 = the 4x2 block at (2, 1).
         let base = Rect::new(0, 0, 8, 4);
-        let l1 = LayerFrame { rect: base, shift: 0 };
+        let l1 = LayerFrame {
+            rect: base,
+            shift: 0,
+        };
         let l2 = LayerFrame {
             rect: Rect::new(2, 1, 4, 2),
             shift: 0,
@@ -132,13 +135,27 @@ mod tests {
         let mut acc = [0u16; 32];
         let mut tmp = [0u16; 32];
         let e2 = [32768u16; 8]; // 0.5 everywhere in R_2
-        accumulate(&mut acc, base, &l2, ImageView::new(&e2, 4, 2).unwrap(), &mut tmp).unwrap();
+        accumulate(
+            &mut acc,
+            base,
+            &l2,
+            ImageView::new(&e2, 4, 2).unwrap(),
+            &mut tmp,
+        )
+        .unwrap();
         let mut f2 = [0u16; 8];
         assert_eq!(extract(&acc, base, &l2, &mut f2).unwrap(), 8192);
         assert_eq!(f2, [65535; 8]);
         let mut e1 = [16384u16; 32]; // 0.25 everywhere
         e1[0] = 0;
-        accumulate(&mut acc, base, &l1, ImageView::new(&e1, 8, 4).unwrap(), &mut tmp).unwrap();
+        accumulate(
+            &mut acc,
+            base,
+            &l1,
+            ImageView::new(&e1, 8, 4).unwrap(),
+            &mut tmp,
+        )
+        .unwrap();
         let mut f1 = [0u16; 32];
         // Inside R_2: 0.5 + 0.25 = 0.75 = the maximum; outside 0.25 → a third of it.
         assert_eq!(extract(&acc, base, &l1, &mut f1).unwrap(), 12288);
@@ -152,12 +169,22 @@ mod tests {
     #[test]
     fn a_half_scale_layer_maps_back_to_frame_pixels() {
         let base = Rect::new(0, 0, 4, 2);
-        let l = LayerFrame { rect: base, shift: -1 };
+        let l = LayerFrame {
+            rect: base,
+            shift: -1,
+        };
         assert_eq!(l.working_size(), (2, 1));
         let mut acc = [0u16; 8];
         let mut tmp = [0u16; 8];
         let e = [65535u16, 0];
-        accumulate(&mut acc, base, &l, ImageView::new(&e, 2, 1).unwrap(), &mut tmp).unwrap();
+        accumulate(
+            &mut acc,
+            base,
+            &l,
+            ImageView::new(&e, 2, 1).unwrap(),
+            &mut tmp,
+        )
+        .unwrap();
         // Bilinear upsampling of [1, 0] to 4 columns: 1, .75, .25, 0 (Q2.14).
         assert_eq!(&acc[..4], &[16384, 12288, 4096, 0]);
         assert_eq!(acc[..4], acc[4..]);
@@ -182,7 +209,10 @@ mod tests {
             accumulate(&mut acc, base, &outside, v, &mut tmp),
             Err(Error::RectOutOfBounds)
         );
-        let l = LayerFrame { rect: base, shift: 0 };
+        let l = LayerFrame {
+            rect: base,
+            shift: 0,
+        };
         let v2 = ImageView::new(&e[..8], 4, 2).unwrap();
         assert!(matches!(
             accumulate(&mut acc, base, &l, v2, &mut tmp),
