@@ -11,6 +11,7 @@ pub mod edges;
 pub mod imageio;
 pub mod metrics;
 pub mod output;
+pub mod overlay;
 pub mod plot;
 pub mod progress;
 pub mod reference;
