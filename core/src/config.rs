@@ -13,7 +13,8 @@
 //! | 16 | i32 | horizon row, frame rows, **Q16.16** |
 //! | 20 | u8 | layer count K (1..=4) |
 //! | 21 | u8 | fusion mode: 0 far to near (paper), 1 crop of the fully fused map (release) |
-//! | 22 | u16 | reserved, 0 |
+//! | 22 | u8 | flags: bit 0 = plain edges (no occlusion classifier: O_k = Ê_k, the baseline) |
+//! | 23 | u8 | reserved, 0 |
 //! | 24 + 20k | 4 x u32, i8, 3 x u8 | layer k (near to far): x, y, w, h, scale shift, reserved 0 |
 //!
 //! [`PipelineConfig::parse`] checks that every layer is non-empty, lies inside the frame, is
@@ -79,6 +80,9 @@ pub struct PipelineConfig {
     pub camera: Camera,
     /// Fusion of the layers' edge maps.
     pub fusion: FusionMode,
+    /// The baseline: proposals searched on the fused edges themselves, without superpixels
+    /// and the occlusion classifier.
+    pub plain_edges: bool,
     layers: [LayerFrame; MAX_LAYERS],
     count: usize,
 }
@@ -122,6 +126,7 @@ impl PipelineConfig {
             height,
             camera,
             fusion,
+            plain_edges: false,
             layers: stored,
             count: layers.len(),
         })
@@ -151,8 +156,9 @@ impl PipelineConfig {
             1 => FusionMode::FullCrop,
             _ => return Err(bad("unknown fusion mode")),
         };
-        if read_u16(data, 22).ok_or(short)? != 0 {
-            return Err(bad("reserved bytes not zero"));
+        let flags = *data.get(22).ok_or(short)?;
+        if flags > 1 || *data.get(23).ok_or(short)? != 0 {
+            return Err(bad("unknown flags or reserved bytes not zero"));
         }
         if count == 0 || count > MAX_LAYERS {
             return Err(bad("layer count outside 1..=4"));
@@ -170,7 +176,9 @@ impl PipelineConfig {
                 return Err(bad("reserved bytes not zero"));
             }
         }
-        Self::new(width, height, camera, fusion, &layers[..count])
+        let mut c = Self::new(width, height, camera, fusion, &layers[..count])?;
+        c.plain_edges = flags & 1 != 0;
+        Ok(c)
     }
 
     /// The layers, near to far.
@@ -195,6 +203,7 @@ impl PipelineConfig {
             FusionMode::FarToNear => 0,
             FusionMode::FullCrop => 1,
         };
+        out[22] = u8::from(self.plain_edges);
         for (k, l) in self.layers().iter().enumerate() {
             let at = HEADER_LEN + k * LAYER_LEN;
             for (i, v) in [l.rect.x, l.rect.y, l.rect.w, l.rect.h].iter().enumerate() {

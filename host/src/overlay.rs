@@ -79,7 +79,13 @@ mod tests {
         let drawn: Vec<String> = (0..5)
             .map(|y| {
                 (0..6)
-                    .map(|x| if img.get_pixel(x, y).0[0] == 9 { '#' } else { '.' })
+                    .map(|x| {
+                        if img.get_pixel(x, y).0[0] == 9 {
+                            '#'
+                        } else {
+                            '.'
+                        }
+                    })
                     .collect()
             })
             .collect();
