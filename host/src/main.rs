@@ -23,6 +23,8 @@ enum Command {
     Edges(cmd::edges::Args),
     /// Write gradient-magnitude edge maps of a BSDS500 split (a baseline for eval-edges).
     EdgesBaseline(cmd::edges_baseline::Args),
+    /// Markdown tables comparing several `tod eval` reports (docs/results.md).
+    ResultsTable(cmd::results_table::Args),
     /// Train the structured edge forest on BSDS500 and/or road scenes into a model bundle.
     TrainEdges(cmd::train_edges::Args),
 }
@@ -36,6 +38,7 @@ fn main() {
         Command::Edges(a) => cmd::edges::run(a),
         Command::EdgesBaseline(a) => cmd::edges_baseline::run(a),
         Command::TrainEdges(a) => cmd::train_edges::run(a),
+        Command::ResultsTable(a) => cmd::results_table::run(a),
     };
     if let Err(e) = result {
         // One line: the cause chain joined by ": ".

@@ -4,5 +4,6 @@ pub mod edges;
 pub mod edges_baseline;
 pub mod eval;
 pub mod eval_edges;
+pub mod results_table;
 pub mod synth;
 pub mod train_edges;
