@@ -5,8 +5,10 @@
 //! [`Clock`] and a `core::fmt::Write` over semihosting; the golden test in `tests/` calls
 //! [`run`] on the host with the same inputs and compares the `hash` lines bit for bit.
 
+#![forbid(unsafe_code)]
+
 use crate::frame_loop::FrameLoop;
-use crate::message::{SYNTH_CAMERA, MAX_MESSAGE_LEN};
+use crate::message::{MAX_MESSAGE_LEN, SYNTH_CAMERA};
 use crate::pipeline::Clock;
 use core::fmt::Write;
 use tod_core::bundle::Bundle;

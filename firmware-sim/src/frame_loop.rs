@@ -6,6 +6,8 @@
 //! reserved, message length and hashes) and leaves the encoded message and the overlay in the
 //! caller's buffers. Nothing here allocates; all sizes are checked before the first stage.
 
+#![forbid(unsafe_code)]
+
 use crate::message::{
     CameraModel, DetectionMessage, EDGE_COUNT_THRESHOLD, FLAG_DETECTOR_ERROR, MAX_MESSAGE_LEN,
 };

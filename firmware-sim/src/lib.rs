@@ -11,10 +11,12 @@
 //! embedded-graphics into a framebuffer ([`overlay`]). `#![no_std]`, no `alloc`, no `unsafe`:
 //! the caller passes every buffer (the scratch sized by [`frame_loop::FrameLoop::scratch_len`]).
 #![no_std]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
 pub mod firmware;
 pub mod frame_loop;
+#[cfg(feature = "host")]
+pub mod host;
 pub mod message;
 pub mod overlay;
 pub mod pipeline;

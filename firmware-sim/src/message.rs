@@ -16,6 +16,8 @@
 //! | 24 + 14 i | u16 | box i: distance in cm from the bottom row (0xFFFF: at or above the horizon) |
 //! | end − 4 | u32 | CRC-32 of all bytes before it |
 
+#![forbid(unsafe_code)]
+
 use heapless::Vec;
 use tod_core::crc32::crc32;
 use tod_core::Rect;

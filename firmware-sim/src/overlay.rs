@@ -10,6 +10,8 @@
 //! drawn so far is integer work and identical on every target ([`draw`]); the latency line,
 //! which differs per run, is drawn afterwards by [`draw_latency`].
 
+#![forbid(unsafe_code)]
+
 use crate::message::DetectionMessage;
 use core::convert::Infallible;
 use core::fmt::Write;

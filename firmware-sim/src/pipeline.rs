@@ -13,6 +13,8 @@
 //! stages (layers, fusion, superpixels, occlusion edges, proposals, regressor, probability map)
 //! join the [`Stage`] list here and [`run`] stays the one place that calls the core.
 
+#![forbid(unsafe_code)]
+
 use tod_core::arena::{bytes_for, Arena};
 use tod_core::edge_forest::detect::{self as ed, EdgeConfig};
 use tod_core::edge_forest::model::EdgeForestModel;

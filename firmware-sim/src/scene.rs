@@ -7,6 +7,8 @@
 //! a few small dark and light boxes on the road 20–60 m ahead (the kind of obstacle the
 //! detector is for).
 
+#![forbid(unsafe_code)]
+
 /// Deterministic 32-bit hash of a pixel position and seed (integer noise).
 pub const fn noise(x: u32, y: u32, seed: u32) -> u32 {
     let mut h =
