@@ -15,5 +15,8 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 step "the core links with no std, no alloc, no C runtime (firmware-sim/nostd-check)"
 cargo build --release --manifest-path firmware-sim/nostd-check/Cargo.toml
 
+step "bare-metal images under QEMU (scripts/firmware.sh; the golden test reads their output)"
+bash scripts/firmware.sh
+
 step "tests (release build: the image and metric tests are heavy in debug)"
 cargo test --release --workspace
