@@ -1,1 +1,743 @@
-//! Sticky superpixels driven by an edge map (spec §3). Filled in by the superpixel stage.
+//! Sticky superpixels driven by an edge map (spec §3, the "iterative optimisation" of the SED
+//! toolbox).
+//!
+//! Takes a layer's working image (`[u8; 3]` RGB) and its edge map (u16 Q0.16, same size) and
+//! gives a label map (`u16`, one label per pixel, values `0..n`, every region 4-connected) and
+//! the region count `n` (at most 65535).
+//!
+//! # Method
+//!
+//! 1. Half resolution: RGB and edges are averaged over 2x2 blocks (partial blocks at an odd
+//!    border average the pixels present). The labels start as a regular grid of about `k`
+//!    cells, not one superpixel per pixel as the spec's wording says: from single pixels a
+//!    sweep moves a boundary by at most one pixel, so 8 sweeps cannot grow regions of the
+//!    ~300 half-resolution pixels that `k` = 1024 needs on a 1900x620 layer, and one label
+//!    per pixel would not fit u16 labels either. (As far as we can tell the toolbox also starts
+//!    from a grid.)
+//! 2. Up to `sweeps_half` sticky sweeps with weights σ_s/4 and 4σ_x, then the labels are
+//!    upsampled x2 (nearest) and up to `sweeps_full` sweeps run at full resolution.
+//! 3. One sweep visits the pixels in raster order and skips those whose in-image 4-neighbours
+//!    all share its label. For every candidate label `t` (the pixel's own first, then its
+//!    neighbours' labels in the order up, left, right, down) it evaluates
+//!    `cost = σ_x·|μ_xy(t) − p|² + σ_c·|μ_rgb(t) − I(p)|² − σ_e·e_t + σ_s/n_t`, with
+//!    `e_t` the smallest edge value over the 4-neighbours not labelled `t` (1 when there is
+//!    none: joining `t` then makes no boundary). The strict arg-min wins (ties keep the
+//!    earlier candidate, so a pixel stays unless another label is strictly cheaper); a move
+//!    updates both regions' sums and cached means at once (Gauss-Seidel). A sweep without a
+//!    move ends the level.
+//! 4. Relabel 4-connected components in raster order. A component smaller than `min_area`
+//!    pixels, and any component past the 65535th, joins the region of the pixel left of (or,
+//!    in column 0, above) its raster-first pixel, which keeps that region connected.
+//!
+//! # Fixed point
+//!
+//! Costs are `i64` in units of 2^-40 (σ values are the spec's, for positions in pixels, RGB in
+//! [0, 1] and edges in [0, 1]). Positions and means are Q.4 pixels (1/16 px), colours and
+//! colour means Q8.4 (1/16 of a u8 step), edges Q0.16. Weights per unit:
+//!
+//! - spatial `w_xy = α·2^16/10^4` per (1/16 px)² (= σ_x·2^40/256), x4 at half resolution;
+//! - colour `w_c = (1−α)(1−β)·256/4080²` per (1/16 u8)², summed over R, G, B;
+//! - edge `w_e = (1−α)β·2^24` per Q0.16 step (= σ_e·2^40/2^16);
+//! - size `S = k·α·2^24/10^4` (= σ_s·2^40), S/4 at half resolution, divided by `n_t`,
+//!
+//! with α, β and 1 − α, 1 − β as Q0.16 integers, so every weight is an exact integer
+//! expression rounded once. Region sums are `u64`. Frames are limited to 4096 x 4096: then a
+//! squared distance is below 2^41, each term below 2^61 and a cost (four terms, one negative)
+//! cannot overflow; for 2048 x 1024 each term is below 2^51.
+//!
+//! The stage is deterministic (fixed raster order, integer arithmetic) and allocation-free:
+//! [`scratch_len`] bytes of caller memory hold the half-resolution planes, the region table,
+//! a flood-fill queue and visit marks (about 8 bytes per pixel).
+
+use crate::arena::{bytes_for, Arena};
+use crate::{Error, ImageView};
+use bytemuck::{Pod, Zeroable};
+
+/// Largest width or height [`segment`] accepts (keeps every cost sum inside `i64`).
+pub const MAX_SIDE: usize = 4096;
+
+/// Largest region count (labels are `u16`, `0..n`).
+pub const MAX_REGIONS: usize = 65535;
+
+/// Parameters of the sticky superpixels (spec §3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SuperpixelConfig {
+    /// Target region count `k`; 1024, the release's value.
+    pub k: u16,
+    /// α, u16 Q0.16: weight of the spatial and size terms against edge and colour; 0.5
+    /// (32768), the toolbox default.
+    pub alpha: u16,
+    /// β, u16 Q0.16: share of the edge term in the non-spatial part; 0.9 (58982), the toolbox
+    /// default.
+    pub beta: u16,
+    /// Most sweeps at half resolution; 8, the toolbox's (2 x nIter).
+    pub sweeps_half: u8,
+    /// Most sweeps at full resolution; 4, the toolbox's nIter.
+    pub sweeps_full: u8,
+    /// Components of fewer pixels join a neighbour at relabelling; 4, because shorter
+    /// fragments give atomic edges too short to score (our choice, not the toolbox's).
+    pub min_area: u16,
+}
+
+impl Default for SuperpixelConfig {
+    fn default() -> Self {
+        Self {
+            k: 1024,
+            alpha: 32768,
+            beta: 58982,
+            sweeps_half: 8,
+            sweeps_full: 4,
+            min_area: 4,
+        }
+    }
+}
+
+/// Integer cost weights of one resolution level, in units of 2^-40 (see the module doc).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Weights {
+    /// Per (1/16 px)² of squared distance to the region's mean position.
+    pub xy: i64,
+    /// Per (1/16 u8 step)² of squared colour distance (R, G, B summed).
+    pub c: i64,
+    /// Per Q0.16 step of `e_t`.
+    pub e: i64,
+    /// Numerator of the size term (divided by the region's pixel count).
+    pub s: i64,
+}
+
+impl Weights {
+    /// Full-resolution weights of `config`.
+    pub fn full(config: &SuperpixelConfig) -> Self {
+        let a = i64::from(config.alpha);
+        let b = i64::from(config.beta);
+        let (na, nb) = (65536 - a, 65536 - b);
+        let div = |num: i64, den: i64| (num + den / 2) / den;
+        Self {
+            xy: div(a << 16, 10_000),
+            c: div(na * nb * 256, 4080 * 4080),
+            e: div(na * b, 256),
+            s: div((i64::from(config.k) * a) << 24, 10_000),
+        }
+    }
+
+    /// Half-resolution weights: 4σ_x and σ_s/4 (positions and counts are in half-resolution
+    /// pixels).
+    pub fn half(config: &SuperpixelConfig) -> Self {
+        let f = Self::full(config);
+        Self {
+            xy: f.xy * 4,
+            s: (f.s + 2) / 4,
+            ..f
+        }
+    }
+}
+
+/// Running sums and cached means of one region.
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+#[repr(C)]
+struct Region {
+    /// Σx, Σy in pixels of the level.
+    sx: u64,
+    sy: u64,
+    /// Σ colour, Q8.4.
+    sc: [u64; 3],
+    /// Pixel count.
+    n: u64,
+    /// `Weights::s / n` (0 when empty).
+    size_cost: i64,
+    /// Mean position, Q.4.
+    mx: i32,
+    my: i32,
+    /// Mean colour, Q8.4.
+    mc: [i32; 3],
+    _pad: i32,
+}
+
+impl Region {
+    fn add(&mut self, x: usize, y: usize, c: [i32; 3], sign: bool) {
+        let (x, y) = (x as u64, y as u64);
+        let c = c.map(|v| v as u64);
+        if sign {
+            self.sx += x;
+            self.sy += y;
+            self.n += 1;
+            for (s, v) in self.sc.iter_mut().zip(c) {
+                *s += v;
+            }
+        } else {
+            self.sx = self.sx.saturating_sub(x);
+            self.sy = self.sy.saturating_sub(y);
+            self.n = self.n.saturating_sub(1);
+            for (s, v) in self.sc.iter_mut().zip(c) {
+                *s = s.saturating_sub(v);
+            }
+        }
+    }
+
+    fn refresh(&mut self, w: &Weights) {
+        let n = self.n;
+        if n == 0 {
+            self.size_cost = 0;
+            return;
+        }
+        let mean = |s: u64| ((s + n / 2) / n) as i32;
+        self.mx = mean(self.sx * 16);
+        self.my = mean(self.sy * 16);
+        self.mc = self.sc.map(mean);
+        self.size_cost = w.s / n as i64;
+    }
+}
+
+/// A pixel colour as Q8.4 (1/16 of a u8 step).
+trait Colour: Copy {
+    fn q4(self) -> [i32; 3];
+}
+
+impl Colour for [u8; 3] {
+    #[inline(always)]
+    fn q4(self) -> [i32; 3] {
+        self.map(|v| i32::from(v) << 4)
+    }
+}
+
+impl Colour for [u16; 3] {
+    #[inline(always)]
+    fn q4(self) -> [i32; 3] {
+        self.map(i32::from)
+    }
+}
+
+/// Grid cells across and down for a `w` x `h` level and target `k` (at least 1 each, product
+/// at most [`MAX_REGIONS`] and at most `w·h`).
+pub fn grid_dims(k: u16, w: usize, h: usize) -> (usize, usize) {
+    let k = u64::from(k.max(1));
+    let (wu, hu) = (w as u64, h as u64);
+    // Cell side in Q.8 pixels.
+    let side = isqrt(((wu * hu) << 16) / k).max(1);
+    let round = |len: u64| ((len * 256 + side / 2) / side).clamp(1, len.max(1));
+    let (nx, mut ny) = (round(wu) as usize, round(hu) as usize);
+    while nx * ny > MAX_REGIONS && ny > 1 {
+        ny -= 1;
+    }
+    (nx, ny)
+}
+
+/// The integer square root (largest `r` with `r² ≤ v`).
+fn isqrt(v: u64) -> u64 {
+    let mut r = 0u64;
+    let mut bit = 1u64 << 62;
+    let mut v = v;
+    while bit > v {
+        bit >>= 2;
+    }
+    while bit != 0 {
+        if v >= r + bit {
+            v -= r + bit;
+            r = (r >> 1) + bit;
+        } else {
+            r >>= 1;
+        }
+        bit >>= 2;
+    }
+    r
+}
+
+fn half_dims(width: usize, height: usize) -> (usize, usize) {
+    (width.div_ceil(2), height.div_ceil(2))
+}
+
+/// Bytes of scratch [`segment`] needs for a `width` x `height` frame.
+pub fn scratch_len(config: &SuperpixelConfig, width: usize, height: usize) -> usize {
+    let (hw, hh) = half_dims(width, height);
+    let (nx, ny) = grid_dims(config.k, hw, hh);
+    let hn = hw * hh;
+    let n = width * height;
+    bytes_for::<u16>(hn)
+        + bytes_for::<[u16; 3]>(hn)
+        + bytes_for::<u16>(hn)
+        + bytes_for::<Region>(nx * ny)
+        + bytes_for::<u32>(n)
+        + bytes_for::<u8>(n)
+}
+
+/// Segments `rgb` into sticky superpixels guided by `edges`.
+///
+/// `rgb`: the layer's working image; `edges`: u16 Q0.16 edge map of the same size; `scratch`:
+/// at least [`scratch_len`] bytes; `labels` (out): `w·h` labels, row-major without padding,
+/// values `0..n`, every region 4-connected. Returns `n` (≤ 65535).
+///
+/// Errors: `SizeMismatch` when the two views differ in size, `ParameterOutOfRange` for a side
+/// above [`MAX_SIDE`] or `k == 0`, `BufferTooSmall` for a short `labels` or `scratch`.
+pub fn segment(
+    config: &SuperpixelConfig,
+    rgb: ImageView<'_, [u8; 3]>,
+    edges: ImageView<'_, u16>,
+    scratch: &mut [u8],
+    labels: &mut [u16],
+) -> Result<usize, Error> {
+    let (w, h) = (rgb.width(), rgb.height());
+    if (edges.width(), edges.height()) != (w, h) {
+        return Err(Error::SizeMismatch {
+            expected: (w, h),
+            got: (edges.width(), edges.height()),
+        });
+    }
+    if w > MAX_SIDE || h > MAX_SIDE || config.k == 0 {
+        return Err(Error::ParameterOutOfRange);
+    }
+    let n = w * h;
+    if labels.len() < n {
+        return Err(Error::BufferTooSmall {
+            needed: n,
+            got: labels.len(),
+        });
+    }
+    let labels = &mut labels[..n];
+    let needed = scratch_len(config, w, h);
+    if scratch.len() < needed {
+        return Err(Error::BufferTooSmall {
+            needed,
+            got: scratch.len(),
+        });
+    }
+    let (hw, hh) = half_dims(w, h);
+    let hn = hw * hh;
+    let (nx, ny) = grid_dims(config.k, hw, hh);
+    let mut arena = Arena::new(scratch);
+    let hlab: &mut [u16] = arena.take(hn)?;
+    let hrgb: &mut [[u16; 3]] = arena.take(hn)?;
+    let hedge: &mut [u16] = arena.take(hn)?;
+    let regions: &mut [Region] = arena.take(nx * ny)?;
+    let queue: &mut [u32] = arena.take(n)?;
+    let seen: &mut [u8] = arena.take(n)?;
+
+    downsample(rgb, edges, hw, hh, hrgb, hedge)?;
+    for y in 0..hh {
+        let cy = y * ny / hh;
+        for (x, l) in hlab[y * hw..(y + 1) * hw].iter_mut().enumerate() {
+            *l = (cy * nx + x * nx / hw) as u16;
+        }
+    }
+    let hw_ = Weights::half(config);
+    let hrgb_v = ImageView::new(&*hrgb, hw, hh)?;
+    let hedge_v = ImageView::new(&*hedge, hw, hh)?;
+    init_regions(regions, hlab, hrgb_v, hw, hh, &hw_)?;
+    sweeps(regions, hlab, hrgb_v, hedge_v, &hw_, config.sweeps_half)?;
+
+    for y in 0..h {
+        let src = &hlab[(y / 2) * hw..(y / 2 + 1) * hw];
+        for (x, l) in labels[y * w..(y + 1) * w].iter_mut().enumerate() {
+            *l = src[x / 2];
+        }
+    }
+    let fw = Weights::full(config);
+    init_regions(regions, labels, rgb, w, h, &fw)?;
+    sweeps(regions, labels, rgb, edges, &fw, config.sweeps_full)?;
+    Ok(relabel(
+        labels,
+        w,
+        h,
+        usize::from(config.min_area),
+        queue,
+        seen,
+    ))
+}
+
+/// 2x2 block means: colour as Q8.4, edges as Q0.16 (rounded).
+fn downsample(
+    rgb: ImageView<'_, [u8; 3]>,
+    edges: ImageView<'_, u16>,
+    hw: usize,
+    hh: usize,
+    hrgb: &mut [[u16; 3]],
+    hedge: &mut [u16],
+) -> Result<(), Error> {
+    let h = rgb.height();
+    for hy in 0..hh {
+        let (y0, y1) = (2 * hy, (2 * hy + 1).min(h - 1));
+        let (Some(c0), Some(c1), Some(e0), Some(e1)) =
+            (rgb.row(y0), rgb.row(y1), edges.row(y0), edges.row(y1))
+        else {
+            return Err(Error::EmptyImage);
+        };
+        let rows_n: u32 = if y1 > y0 { 2 } else { 1 };
+        let w = c0.len();
+        for hx in 0..hw {
+            let (x0, x1) = (2 * hx, (2 * hx + 1).min(w - 1));
+            let cols_n: u32 = if x1 > x0 { 2 } else { 1 };
+            let cnt = rows_n * cols_n;
+            let mut cs = [0u32; 3];
+            let mut es = 0u32;
+            let xs = [x0, x1];
+            let ys = [(c0, e0), (c1, e1)];
+            for &(cr, er) in &ys[..rows_n as usize] {
+                for &x in &xs[..cols_n as usize] {
+                    for (s, v) in cs.iter_mut().zip(cr[x]) {
+                        *s += u32::from(v);
+                    }
+                    es += u32::from(er[x]);
+                }
+            }
+            let i = hy * hw + hx;
+            hrgb[i] = cs.map(|s| ((s * 16 + cnt / 2) / cnt) as u16);
+            hedge[i] = ((es + cnt / 2) / cnt) as u16;
+        }
+    }
+    Ok(())
+}
+
+/// Region sums and means from scratch for the current labels.
+fn init_regions<C: Colour>(
+    regions: &mut [Region],
+    lab: &[u16],
+    rgb: ImageView<'_, C>,
+    w: usize,
+    h: usize,
+    weights: &Weights,
+) -> Result<(), Error> {
+    regions.fill(Region::default());
+    for y in 0..h {
+        let Some(row) = rgb.row(y) else {
+            return Err(Error::EmptyImage);
+        };
+        for (x, (&l, &c)) in lab[y * w..(y + 1) * w].iter().zip(row).enumerate() {
+            if let Some(r) = regions.get_mut(usize::from(l)) {
+                r.add(x, y, c.q4(), true);
+            }
+        }
+    }
+    for r in regions.iter_mut() {
+        r.refresh(weights);
+    }
+    Ok(())
+}
+
+/// Up to `max` sticky sweeps; returns the moves of the last sweep.
+fn sweeps<C: Colour>(
+    regions: &mut [Region],
+    lab: &mut [u16],
+    rgb: ImageView<'_, C>,
+    edges: ImageView<'_, u16>,
+    weights: &Weights,
+    max: u8,
+) -> Result<usize, Error> {
+    let (w, h) = (rgb.width(), rgb.height());
+    let mut moved = 0;
+    for _ in 0..max {
+        moved = 0;
+        for y in 0..h {
+            let (Some(crow), Some(erow)) = (rgb.row(y), edges.row(y)) else {
+                return Err(Error::EmptyImage);
+            };
+            let eup = if y > 0 { edges.row(y - 1) } else { None };
+            let edn = edges.row(y + 1);
+            for x in 0..w {
+                let i = y * w + x;
+                let s = lab[i];
+                // Neighbours up, left, right, down: label and edge value.
+                let mut nl = [s; 4];
+                let mut ne = [0u16; 4];
+                let mut nv = [false; 4];
+                if let Some(r) = eup {
+                    nl[0] = lab[i - w];
+                    ne[0] = r[x];
+                    nv[0] = true;
+                }
+                if x > 0 {
+                    nl[1] = lab[i - 1];
+                    ne[1] = erow[x - 1];
+                    nv[1] = true;
+                }
+                if x + 1 < w {
+                    nl[2] = lab[i + 1];
+                    ne[2] = erow[x + 1];
+                    nv[2] = true;
+                }
+                if let Some(r) = edn {
+                    nl[3] = lab[i + w];
+                    ne[3] = r[x];
+                    nv[3] = true;
+                }
+                if nl.iter().all(|&l| l == s) {
+                    continue;
+                }
+                let c = crow[x].q4();
+                let (px, py) = ((x as i32) << 4, (y as i32) << 4);
+                let cost = |t: u16| -> i64 {
+                    let Some(r) = regions.get(usize::from(t)) else {
+                        return i64::MAX;
+                    };
+                    let mut e = u16::MAX;
+                    for k in 0..4 {
+                        if nv[k] && nl[k] != t {
+                            e = e.min(ne[k]);
+                        }
+                    }
+                    let (dx, dy) = (i64::from(r.mx - px), i64::from(r.my - py));
+                    let dc: i64 = (0..3)
+                        .map(|k| {
+                            let d = i64::from(r.mc[k] - c[k]);
+                            d * d
+                        })
+                        .sum();
+                    weights.xy * (dx * dx + dy * dy) + weights.c * dc - weights.e * i64::from(e)
+                        + r.size_cost
+                };
+                let mut best = s;
+                let mut best_cost = cost(s);
+                for k in 0..4 {
+                    let t = nl[k];
+                    if !nv[k] || t == s || nl[..k].contains(&t) {
+                        continue;
+                    }
+                    let ct = cost(t);
+                    if ct < best_cost {
+                        best = t;
+                        best_cost = ct;
+                    }
+                }
+                if best != s {
+                    if let Some(r) = regions.get_mut(usize::from(s)) {
+                        r.add(x, y, c, false);
+                        r.refresh(weights);
+                    }
+                    if let Some(r) = regions.get_mut(usize::from(best)) {
+                        r.add(x, y, c, true);
+                        r.refresh(weights);
+                    }
+                    lab[i] = best;
+                    moved += 1;
+                }
+            }
+        }
+        if moved == 0 {
+            break;
+        }
+    }
+    Ok(moved)
+}
+
+/// Relabels 4-connected components in raster order (in place); components under `min_area`
+/// pixels and those past the 65535th join the region left of (or above) their first pixel.
+/// `queue` and `seen` hold `w·h` entries. Returns the region count.
+fn relabel(
+    lab: &mut [u16],
+    w: usize,
+    h: usize,
+    min_area: usize,
+    queue: &mut [u32],
+    seen: &mut [u8],
+) -> usize {
+    let n = w * h;
+    let (lab, queue, seen) = (&mut lab[..n], &mut queue[..n], &mut seen[..n]);
+    seen.fill(0);
+    let mut count = 0usize;
+    for seed in 0..n {
+        if seen[seed] != 0 {
+            continue;
+        }
+        let old = lab[seed];
+        seen[seed] = 1;
+        queue[0] = seed as u32;
+        let (mut head, mut tail) = (0usize, 1usize);
+        while head < tail {
+            let p = queue[head] as usize;
+            head += 1;
+            let (x, y) = (p % w, p / w);
+            let mut visit = |q: usize, queue: &mut [u32], tail: &mut usize| {
+                if seen[q] == 0 && lab[q] == old {
+                    seen[q] = 1;
+                    queue[*tail] = q as u32;
+                    *tail += 1;
+                }
+            };
+            if y > 0 {
+                visit(p - w, queue, &mut tail);
+            }
+            if x > 0 {
+                visit(p - 1, queue, &mut tail);
+            }
+            if x + 1 < w {
+                visit(p + 1, queue, &mut tail);
+            }
+            if y + 1 < h {
+                visit(p + w, queue, &mut tail);
+            }
+        }
+        let (x, y) = (seed % w, seed / w);
+        let neighbour = if x > 0 {
+            Some(lab[seed - 1])
+        } else if y > 0 {
+            Some(lab[seed - w])
+        } else {
+            None
+        };
+        let label = match neighbour {
+            Some(l) if tail < min_area || count >= MAX_REGIONS => l,
+            _ => {
+                count += 1;
+                (count - 1) as u16
+            }
+        };
+        for &q in &queue[..tail] {
+            lab[q as usize] = label;
+        }
+    }
+    count
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::{vec, vec::Vec};
+
+    fn run(
+        config: &SuperpixelConfig,
+        rgb: &[[u8; 3]],
+        edges: &[u16],
+        w: usize,
+        h: usize,
+    ) -> (usize, Vec<u16>) {
+        let mut scratch = vec![0u8; scratch_len(config, w, h)];
+        let mut labels = vec![0u16; w * h];
+        let n = segment(
+            config,
+            ImageView::new(rgb, w, h).unwrap(),
+            ImageView::new(edges, w, h).unwrap(),
+            &mut scratch,
+            &mut labels,
+        )
+        .unwrap();
+        (n, labels)
+    }
+
+    #[test]
+    fn reference_weights() {
+        let f = Weights::full(&SuperpixelConfig::default());
+        // σ_x = 5e-5, σ_c = 0.05, σ_e = 0.45, σ_s = 0.0512 at 2^-40 per unit.
+        assert_eq!(f.xy, 214_748);
+        assert_eq!(f.c, 3303);
+        assert_eq!(f.e, 7_549_696);
+        assert_eq!(f.s, (1024i64 * 32768 * (1 << 24) + 5000) / 10_000);
+        let hf = Weights::half(&SuperpixelConfig::default());
+        assert_eq!(hf.xy, 4 * f.xy);
+    }
+
+    #[test]
+    fn isqrt_is_exact() {
+        for v in [
+            0u64,
+            1,
+            2,
+            3,
+            4,
+            15,
+            16,
+            17,
+            1 << 40,
+            (1 << 40) - 1,
+            u64::MAX,
+        ] {
+            let r = isqrt(v);
+            assert!(
+                r * r <= v && (r + 1).checked_mul(r + 1).is_none_or(|s| s > v),
+                "{v}"
+            );
+        }
+    }
+
+    #[test]
+    fn two_flat_halves_with_an_edge_give_two_regions() {
+        let (w, h) = (64, 32);
+        let mut rgb = vec![[40u8, 40, 40]; w * h];
+        let mut edges = vec![0u16; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                if x >= 32 {
+                    rgb[y * w + x] = [200, 180, 160];
+                }
+                if x == 31 || x == 32 {
+                    edges[y * w + x] = 60000;
+                }
+            }
+        }
+        let config = SuperpixelConfig {
+            k: 2,
+            ..SuperpixelConfig::default()
+        };
+        let (n, labels) = run(&config, &rgb, &edges, w, h);
+        assert_eq!(n, 2);
+        for y in 0..h {
+            for x in 0..w {
+                assert_eq!(labels[y * w + x], u16::from(x >= 32), "({x},{y})");
+            }
+        }
+    }
+
+    #[test]
+    fn grid_has_about_k_cells() {
+        let (nx, ny) = grid_dims(1024, 950, 310);
+        assert!((900..=1150).contains(&(nx * ny)), "{nx}x{ny}");
+        assert_eq!(grid_dims(1024, 1, 1), (1, 1));
+        assert_eq!(
+            grid_dims(65535, 4096, 4096).0 * grid_dims(65535, 4096, 4096).1 <= 65535,
+            true
+        );
+    }
+
+    #[test]
+    fn bad_sizes_are_errors() {
+        let c = SuperpixelConfig::default();
+        let rgb = vec![[0u8; 3]; 12];
+        let e = vec![0u16; 12];
+        let mut labels = vec![0u16; 12];
+        let mut scratch = vec![0u8; scratch_len(&c, 4, 3)];
+        let r = ImageView::new(&rgb, 4, 3).unwrap();
+        assert!(matches!(
+            segment(
+                &c,
+                r,
+                ImageView::new(&e, 3, 4).unwrap(),
+                &mut scratch,
+                &mut labels
+            ),
+            Err(Error::SizeMismatch { .. })
+        ));
+        let ev = ImageView::new(&e, 4, 3).unwrap();
+        assert!(matches!(
+            segment(&c, r, ev, &mut scratch, &mut labels[..11]),
+            Err(Error::BufferTooSmall {
+                needed: 12,
+                got: 11
+            })
+        ));
+        let short = scratch.len() - 1;
+        assert!(matches!(
+            segment(&c, r, ev, &mut scratch[..short], &mut labels),
+            Err(Error::BufferTooSmall { .. })
+        ));
+        let k0 = SuperpixelConfig { k: 0, ..c };
+        assert_eq!(
+            segment(&k0, r, ev, &mut scratch, &mut labels),
+            Err(Error::ParameterOutOfRange)
+        );
+        assert_eq!(segment(&c, r, ev, &mut scratch, &mut labels), Ok(1));
+    }
+
+    #[test]
+    fn relabel_splits_and_merges() {
+        // Label 1 in two pieces; a lone pixel of label 2 is below min_area.
+        #[rustfmt::skip]
+        let mut lab = vec![
+            0, 0, 1, 1,
+            1, 0, 0, 0,
+            1, 0, 2, 0,
+        ];
+        let mut q = vec![0u32; 12];
+        let mut s = vec![0u8; 12];
+        let n = relabel(&mut lab, 4, 3, 2, &mut q, &mut s);
+        assert_eq!(n, 3);
+        assert_eq!(lab, vec![0, 0, 1, 1, 2, 0, 0, 0, 2, 0, 0, 0]);
+    }
+}
