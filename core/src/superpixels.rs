@@ -680,10 +680,8 @@ mod tests {
         let (nx, ny) = grid_dims(1024, 950, 310);
         assert!((900..=1150).contains(&(nx * ny)), "{nx}x{ny}");
         assert_eq!(grid_dims(1024, 1, 1), (1, 1));
-        assert_eq!(
-            grid_dims(65535, 4096, 4096).0 * grid_dims(65535, 4096, 4096).1 <= 65535,
-            true
-        );
+        let (nx, ny) = grid_dims(65535, 4096, 4096);
+        assert!(nx * ny <= 65535);
     }
 
     #[test]

@@ -145,15 +145,15 @@ fn sweeps(level: &Level, lab: &mut [u16], regions: &mut [Region], s: &Sigmas, ma
                     from.sx -= xf;
                     from.sy -= yf;
                     from.n -= 1.0;
-                    for k in 0..3 {
-                        from.sc[k] -= c[k];
+                    for (acc, v) in from.sc.iter_mut().zip(c) {
+                        *acc -= v;
                     }
                     let to = &mut regions[best.0 as usize];
                     to.sx += xf;
                     to.sy += yf;
                     to.n += 1.0;
-                    for k in 0..3 {
-                        to.sc[k] += c[k];
+                    for (acc, v) in to.sc.iter_mut().zip(c) {
+                        *acc += v;
                     }
                     lab[i] = best.0;
                     moved += 1;
@@ -258,8 +258,8 @@ pub fn segment_float(
             let (mut e, mut n) = (0.0, 0.0);
             for y in 2 * hy..(2 * hy + 2).min(h) {
                 for x in 2 * hx..(2 * hx + 2).min(w) {
-                    for k in 0..3 {
-                        c[k] += full.rgb[y * w + x][k];
+                    for (s, v) in c.iter_mut().zip(full.rgb[y * w + x]) {
+                        *s += v;
                     }
                     e += full.edge[y * w + x];
                     n += 1.0;
