@@ -12,8 +12,8 @@
 //!    cells, not one superpixel per pixel as the spec's wording says: from single pixels a
 //!    sweep moves a boundary by at most one pixel, so 8 sweeps cannot grow regions of the
 //!    ~300 half-resolution pixels that `k` = 1024 needs on a 1900x620 layer, and one label
-//!    per pixel would not fit u16 labels either. (As far as we can tell the toolbox also starts
-//!    from a grid.)
+//!    per pixel would not fit u16 labels either. (That the toolbox also starts from a grid is
+//!    our reading, unverified.) This is reasoning, not a measured run of the per-pixel start.
 //! 2. Up to `sweeps_half` sticky sweeps with weights σ_s/4 and 4σ_x, then the labels are
 //!    upsampled x2 (nearest) and up to `sweeps_full` sweeps run at full resolution.
 //! 3. One sweep visits the pixels in raster order and skips those whose in-image 4-neighbours
@@ -434,33 +434,25 @@ fn sweeps<C: Colour>(
             for x in 0..w {
                 let i = y * w + x;
                 let s = lab[i];
-                // Neighbours up, left, right, down: label and edge value.
-                let mut nl = [s; 4];
-                let mut ne = [0u16; 4];
-                let mut nv = [false; 4];
-                if let Some(r) = eup {
-                    nl[0] = lab[i - w];
-                    ne[0] = r[x];
-                    nv[0] = true;
-                }
-                if x > 0 {
-                    nl[1] = lab[i - 1];
-                    ne[1] = erow[x - 1];
-                    nv[1] = true;
-                }
-                if x + 1 < w {
-                    nl[2] = lab[i + 1];
-                    ne[2] = erow[x + 1];
-                    nv[2] = true;
-                }
-                if let Some(r) = edn {
-                    nl[3] = lab[i + w];
-                    ne[3] = r[x];
-                    nv[3] = true;
-                }
-                if nl.iter().all(|&l| l == s) {
+                // Neighbours up, left, right, down: label (this pixel's own outside the
+                // image), edge value and whether it exists. Labels first: most pixels are
+                // interior and need nothing else.
+                let nv = [eup.is_some(), x > 0, x + 1 < w, edn.is_some()];
+                let nl = [
+                    if nv[0] { lab[i - w] } else { s },
+                    if nv[1] { lab[i - 1] } else { s },
+                    if nv[2] { lab[i + 1] } else { s },
+                    if nv[3] { lab[i + w] } else { s },
+                ];
+                if nl == [s; 4] {
                     continue;
                 }
+                let ne = [
+                    eup.map_or(0, |r| r[x]),
+                    if nv[1] { erow[x - 1] } else { 0 },
+                    if nv[2] { erow[x + 1] } else { 0 },
+                    edn.map_or(0, |r| r[x]),
+                ];
                 let c = crow[x].q4();
                 let (px, py) = ((x as i32) << 4, (y as i32) << 4);
                 let cost = |t: u16| -> i64 {
