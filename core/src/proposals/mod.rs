@@ -1,5 +1,14 @@
 //! Object proposals per layer: edge-box search (spec §5) on a layer's occlusion edge map and
 //! its orientation, confined to the pseudo-distance size prior.
+//!
+//! - [`edge_boxes`]: the search itself, [`propose`] (working image in, frame boxes out);
+//! - [`prior`]: the size prior [`SizePrior`] parsed from the bundle's `SPRI` section.
+
+pub mod edge_boxes;
+pub mod prior;
+
+pub use edge_boxes::{propose, scratch_len, EdgeBoxConfig};
+pub use prior::{SizePrior, PRIOR_TAG};
 
 /// One proposal box with its edge-box score.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, bytemuck::Pod, bytemuck::Zeroable)]

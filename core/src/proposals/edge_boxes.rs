@@ -1,0 +1,1442 @@
+//! Edge-box search (spec §5; Zitnick & Dollár, ECCV 2014) on one layer's occlusion edge map.
+//!
+//! Takes: the layer's edge map (**u16 Q0.16**, expected thin: one-pixel boundaries such as the
+//! occlusion map; no suppression is run here) and its orientation (**u16, π/65536 units**, the
+//! edge *normal* as [`crate::edge_forest::orient::orientation`] gives it), the layer's
+//! [`LayerFrame`] and an optional [`SizePrior`]. Gives: [`Proposal`]s in **frame** pixels with
+//! scores in **u32 Q16.16**, best first, after greedy NMS.
+//!
+//! Steps, all in integers:
+//! 1. *Groups.* Pixels with `E > edge_min_mag` are chained in raster-seeded depth-first order
+//!    through 8-neighbours; a chain stops growing when the summed orientation change between
+//!    consecutive pixels would exceed `edge_merge_thr`. Pixels of groups with `ΣE ≤
+//!    cluster_min_mag` join the 8-neighbouring strong group of most similar pixel orientation
+//!    (repeated until nothing changes); the rest are dropped. Per group: magnitude `m = ΣE`
+//!    (u32, Q16.16 value), centroid (Q.8 pixels, rounded), bounding box, mean normal from the
+//!    magnitude-weighted double-angle sum (angle by the table arctangent of
+//!    [`crate::channels::gradient::orientation`]).
+//! 2. *Affinities.* Groups with pixels within 2 px (5x5) are neighbours; with `d` the centroid
+//!    difference and `t` the unit tangents, `a = (|t_i·d̂|·|t_j·d̂|)^γ` — the spec's
+//!    `|cos(θi−θij)cos(θj−θij)|^γ` with θ the tangent — in Q0.16 from the quarter-wave sine table
+//!    of [`crate::edge_forest::nms::cos_sin`]; links below `min_affinity` are dropped.
+//! 3. *Windows.* Aspect ratios `((1+α)/(2α))^i` up to `max_aspect_ratio` either way, scales with
+//!    `s² = min_box_area / α^j` (so the side step is `√(1/α)`), `w = round(s·√ar)`,
+//!    `h = round(s/√ar)` by integer square roots of Q48 products; position steps
+//!    `max(2, ⌊b(1−α)/(1+α)⌋)`. With a prior, a window size no band admits (in frame pixels)
+//!    is skipped whole, and so is every window row whose frame box the prior rejects.
+//! 4. *Score* `(Σ_{centroid in b} m_i − Σ q_i m_i − Σ_{p ∈ b_in} E_p) / (2(w+h))^κ`, clamped at
+//!    0: the first sum from an integral image of group magnitudes placed at their centroids,
+//!    the last from an integral image of grouped pixel magnitudes over the central
+//!    `⌊w/2⌋ x ⌊h/2⌋` box; `q_i` is 1 for groups with a pixel on the box's outer ring and the
+//!    best product of affinities along paths from them through groups lying strictly inside
+//!    the ring (max-product relaxation, links of product below `min_affinity` cut). The
+//!    normaliser is a table of `p^κ · 2^16` (κ in halves: `p^⌊k/2⌋`, times `√p` in Q16 by
+//!    integer square root when k is odd). A window whose first-minus-last bound (an upper
+//!    bound, as weights are ≤ 1) is at most `min_score` is not scored further.
+//! 5. *Refine* every stored candidate by coordinate descent: each side moves by ± half the
+//!    position step, then a quarter, … down to one pixel, keeping any move that raises the score.
+//! 6. *Prior and NMS.* Refined boxes are mapped to the frame; those with score ≤ `min_score`
+//!    or rejected by the prior are dropped; the rest are sorted (score descending, ties by
+//!    position) and greedily suppressed at IoU ≥ β (β ← β·η after each kept box while β > ½).
+//!
+//! Candidates are kept in a min-heap of `max(max_candidates, capacity)` boxes by their
+//! pre-refinement score; windows pushed out of a full heap count as overflow, as do kept boxes
+//! beyond `out.len()`.
+//!
+//! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists, raw
+//! group masses) and 2 u64 integral images, 28 bytes, so **28 MB per Mpixel**, plus per group
+//! (`max_groups`, default 65536: 5.2 MB) 92 bytes, 8 bytes per affinity link (`max_affinities`,
+//! default 2^19: 4.2 MB), 20 bytes per candidate and 8 per perimeter length.
+
+use super::prior::SizePrior;
+use super::{Proposal, ProposalCount};
+use crate::arena::{bytes_for, Arena};
+use crate::channels::gradient::orientation as atan_angle;
+use crate::edge_forest::nms::cos_sin;
+use crate::layers::LayerFrame;
+use crate::{Error, ImageView, Rect};
+
+/// Largest side of a working image (coordinates are kept in u16).
+pub const MAX_SIDE: usize = 16384;
+
+/// Parameters of the search; defaults are the release's call (spec §5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EdgeBoxConfig {
+    /// α, **u32 Q16.16** (0.65): IoU between neighbouring windows; sets the scale, aspect and
+    /// position steps. Supported 0.1 ≤ α < 1.
+    pub alpha: u32,
+    /// β, **u32 Q16.16** (0.75 = α + 0.1, the release): NMS IoU threshold.
+    pub beta: u32,
+    /// η, **u32 Q16.16** (1.0): β shrinks by this factor after each kept box.
+    pub eta: u32,
+    /// Smallest score kept, **u32 Q16.16** (0.01).
+    pub min_score: u32,
+    /// Edge pixels are those above this, **u16 Q0.16** (0.1).
+    pub edge_min_mag: u16,
+    /// Summed orientation change ending a chain, **π/65536 units** (0.5 rad = 10430).
+    pub edge_merge_thr: u32,
+    /// Groups with `ΣE` at most this are merged into neighbours, **u32 Q16.16** (0.5).
+    pub cluster_min_mag: u32,
+    /// Largest aspect ratio either way, integer (6, the release; the paper's default is 3).
+    pub max_aspect_ratio: u32,
+    /// Smallest window area in working pixels (60, the release; the paper's default is 1000).
+    pub min_box_area: u32,
+    /// Affinity exponent γ, integer 1..=4 (2).
+    pub gamma: u8,
+    /// Normalisation exponent κ in halves, 0..=4 (3 = κ 1.5).
+    pub kappa_halves: u8,
+    /// Affinity links and path products below this are cut, **u16 Q0.16** (0.05 = 3277): an
+    /// implementation bound that keeps propagation short; a cut path changes a weight by < 5 %.
+    pub min_affinity: u16,
+    /// Most edge groups per layer (65536): bounds memory; more is `BufferTooSmall`.
+    pub max_groups: u32,
+    /// Most affinity links per layer (2^19, 8 per group): bounds memory; more is
+    /// `BufferTooSmall`.
+    pub max_affinities: u32,
+    /// Candidate windows kept for refinement (10000, the release's maxBoxes).
+    pub max_candidates: u32,
+}
+
+impl Default for EdgeBoxConfig {
+    fn default() -> Self {
+        Self {
+            alpha: 42598,
+            beta: 49152,
+            eta: 65536,
+            min_score: 655,
+            edge_min_mag: 6554,
+            edge_merge_thr: 10430,
+            cluster_min_mag: 32768,
+            max_aspect_ratio: 6,
+            min_box_area: 60,
+            gamma: 2,
+            kappa_halves: 3,
+            min_affinity: 3277,
+            max_groups: 1 << 16,
+            max_affinities: 1 << 19,
+            max_candidates: 10_000,
+        }
+    }
+}
+
+impl EdgeBoxConfig {
+    fn validate(&self) -> Result<(), Error> {
+        let ok = (6554..65536).contains(&self.alpha)
+            && self.beta <= 65536
+            && (1..=65536).contains(&self.eta)
+            && (1..=64).contains(&self.max_aspect_ratio)
+            && self.min_box_area >= 1
+            && (1..=4).contains(&self.gamma)
+            && self.kappa_halves <= 4
+            && self.edge_merge_thr <= 65536
+            && self.max_groups >= 1
+            && self.max_affinities >= 1
+            && self.max_candidates >= 1;
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::ParameterOutOfRange)
+        }
+    }
+}
+
+/// One edge group.
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+struct Group {
+    /// ΣE, Q16.16 value (saturating).
+    m: u32,
+    /// Centroid, Q.8 pixels.
+    cx: u32,
+    cy: u32,
+    /// First entry in the pixel list and pixel count.
+    pstart: u32,
+    pcount: u32,
+    /// First affinity link and link count.
+    astart: u32,
+    acount: u32,
+    /// Bounding box, inclusive.
+    x0: u16,
+    y0: u16,
+    x1: u16,
+    y1: u16,
+    /// Centroid pixel (rounded).
+    px: u16,
+    py: u16,
+    /// Mean normal, π/65536 units.
+    o: u16,
+    _pad: u16,
+}
+
+/// Accumulators of one group's statistics.
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+struct Acc {
+    sx: u64,
+    sy: u64,
+    sc: i64,
+    ss: i64,
+}
+
+/// One affinity link: neighbour group and affinity (Q0.16).
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+struct Link {
+    j: u32,
+    a: u32,
+}
+
+/// Groups the buffers are sized for.
+fn group_cap(config: &EdgeBoxConfig, n: usize) -> usize {
+    (config.max_groups as usize).min(n)
+}
+
+/// Candidate store size.
+fn cand_cap(config: &EdgeBoxConfig, capacity: usize) -> usize {
+    (config.max_candidates as usize).max(capacity)
+}
+
+/// Scratch bytes [`propose`] needs for a `width` x `height` working image and `capacity`
+/// output boxes (0 for sizes past [`MAX_SIDE`]).
+pub fn scratch_len(config: &EdgeBoxConfig, width: usize, height: usize, capacity: usize) -> usize {
+    if width > MAX_SIDE || height > MAX_SIDE {
+        return 0;
+    }
+    let n = width * height;
+    let ni = (width + 1) * (height + 1);
+    let g = group_cap(config, n) + 1;
+    3 * bytes_for::<u32>(n + 1)
+        + 2 * bytes_for::<u64>(ni)
+        + bytes_for::<Group>(g)
+        + bytes_for::<Acc>(g)
+        + 5 * bytes_for::<u32>(g)
+        + bytes_for::<u8>(g)
+        + bytes_for::<Link>(config.max_affinities as usize)
+        + bytes_for::<u64>(2 * (width + height) + 1)
+        + bytes_for::<Proposal>(cand_cap(config, capacity))
+}
+
+/// Smallest difference of two orientations mod π, π/65536 units.
+fn odiff(a: u16, b: u16) -> u32 {
+    let d = u32::from(a.wrapping_sub(b));
+    d.min(65536 - d)
+}
+
+/// Integer square root of a u128 (floor), by Newton's method from above.
+fn isqrt128(n: u128) -> u128 {
+    if n < 2 {
+        return n;
+    }
+    let bits = 128 - n.leading_zeros();
+    let mut x = 1u128 << bits.div_ceil(2);
+    loop {
+        let y = (x + n / x) >> 1;
+        if y >= x {
+            return x;
+        }
+        x = y;
+    }
+}
+
+/// (cos 2O, sin 2O) in Q0.16 for an orientation O in π/65536 units.
+fn cos_sin_double(o: u16) -> (i64, i64) {
+    let d = u32::from(o) * 2;
+    if d < 65536 {
+        cos_sin(d as u16)
+    } else {
+        let (c, s) = cos_sin((d - 65536) as u16);
+        (-c, -s)
+    }
+}
+
+/// The half angle of the vector (`c`, `s`) in [0, 2π), i.e. an orientation in [0, π), π/65536
+/// units.
+fn half_angle(c: i64, s: i64) -> u16 {
+    let mut c = c;
+    let mut s = s;
+    while c.unsigned_abs() > (i32::MAX as u64) || s.unsigned_abs() > (i32::MAX as u64) {
+        c >>= 1;
+        s >>= 1;
+    }
+    if s == 0 {
+        return if c < 0 { 32768 } else { 0 };
+    }
+    let psi = u32::from(atan_angle(c as i32, s as i32));
+    let phi = if s < 0 { psi + 65536 } else { psi };
+    (phi / 2) as u16
+}
+
+/// A box in working pixels, half-open.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct B {
+    x0: usize,
+    y0: usize,
+    x1: usize,
+    y1: usize,
+}
+
+impl B {
+    fn rect(&self) -> Rect {
+        Rect::new(
+            self.x0 as u32,
+            self.y0 as u32,
+            (self.x1 - self.x0) as u32,
+            (self.y1 - self.y0) as u32,
+        )
+    }
+    fn from_proposal(p: &Proposal) -> Self {
+        let (x0, y0) = (p.x as usize, p.y as usize);
+        B {
+            x0,
+            y0,
+            x1: x0 + p.w as usize,
+            y1: y0 + p.h as usize,
+        }
+    }
+}
+
+/// Box sum of an integral image with row length `w + 1`.
+#[inline]
+fn box_sum(ii: &[u64], w1: usize, b: &B) -> u64 {
+    let at = |x: usize, y: usize| ii.get(y * w1 + x).copied().unwrap_or(0);
+    (at(b.x1, b.y1) + at(b.x0, b.y0))
+        .wrapping_sub(at(b.x1, b.y0))
+        .wrapping_sub(at(b.x0, b.y1))
+}
+
+/// Everything box scoring reads and the per-box work buffers.
+struct Scorer<'s> {
+    w: usize,
+    h: usize,
+    lab: &'s [u32],
+    groups: &'s [Group],
+    links: &'s [Link],
+    gi: &'s [u64],
+    pi: &'s [u64],
+    den: &'s [u64],
+    min_affinity: u32,
+    stamp: &'s mut [u32],
+    q: &'s mut [u32],
+    inq: &'s mut [u8],
+    queue: &'s mut [u32],
+    visited: &'s mut [u32],
+    tick: u32,
+}
+
+impl Scorer<'_> {
+    /// The magnitude sums' upper bound (numerator without border weights).
+    fn bound(&self, b: &B) -> u64 {
+        let (bw, bh) = (b.x1 - b.x0, b.y1 - b.y0);
+        let (iw, ih) = (bw / 2, bh / 2);
+        let ix = b.x0 + (bw - iw) / 2;
+        let iy = b.y0 + (bh - ih) / 2;
+        let inner = B {
+            x0: ix,
+            y0: iy,
+            x1: ix + iw,
+            y1: iy + ih,
+        };
+        let g = box_sum(self.gi, self.w + 1, b);
+        let p = box_sum(self.pi, self.w + 1, &inner);
+        g.saturating_sub(p)
+    }
+
+    /// The normaliser `p^κ · 2^16` of a box.
+    fn den(&self, b: &B) -> u64 {
+        let p = 2 * (b.x1 - b.x0 + b.y1 - b.y0);
+        self.den.get(p).copied().unwrap_or(u64::MAX).max(1)
+    }
+
+    fn next_tick(&mut self) -> u32 {
+        if self.tick == u32::MAX {
+            self.stamp.fill(0);
+            self.tick = 0;
+        }
+        self.tick += 1;
+        self.tick
+    }
+
+    /// Marks group `g` for this box with weight `q` and queues it.
+    fn reach(&mut self, g: usize, q: u32, tick: u32, head: usize, len: &mut usize, nv: &mut usize) {
+        let cap = self.queue.len();
+        if self.stamp.get(g) != Some(&tick) {
+            if let Some(s) = self.stamp.get_mut(g) {
+                *s = tick;
+            }
+            if let Some(v) = self.visited.get_mut(*nv) {
+                *v = g as u32;
+                *nv += 1;
+            }
+            if let Some(x) = self.q.get_mut(g) {
+                *x = 0;
+            }
+            if let Some(x) = self.inq.get_mut(g) {
+                *x = 0;
+            }
+        }
+        let cur = self.q.get(g).copied().unwrap_or(u32::MAX);
+        if q <= cur {
+            return;
+        }
+        if let Some(x) = self.q.get_mut(g) {
+            *x = q;
+        }
+        if self.inq.get(g) == Some(&0) && *len < cap {
+            if let Some(s) = self.queue.get_mut((head + *len) % cap) {
+                *s = g as u32;
+            }
+            *len += 1;
+            if let Some(x) = self.inq.get_mut(g) {
+                *x = 1;
+            }
+        }
+    }
+
+    /// Score of `b`, **Q16.16**.
+    fn score(&mut self, b: &B) -> u32 {
+        let ub = self.bound(b);
+        if ub == 0 {
+            return 0;
+        }
+        let tick = self.next_tick();
+        let (mut head, mut len, mut nv) = (0usize, 0usize, 0usize);
+        // Groups with a pixel on the outer ring of the box.
+        let (x0, y0, x1, y1) = (b.x0, b.y0, b.x1 - 1, b.y1 - 1);
+        let w = self.w;
+        for x in x0..=x1 {
+            for y in [y0, y1] {
+                let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
+                if g != 0 {
+                    self.reach(g, 65536, tick, head, &mut len, &mut nv);
+                }
+            }
+        }
+        for y in y0 + 1..y1 {
+            for x in [x0, x1] {
+                let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
+                if g != 0 {
+                    self.reach(g, 65536, tick, head, &mut len, &mut nv);
+                }
+            }
+        }
+        // Max-product relaxation through groups strictly inside the ring.
+        let cap = self.queue.len().max(1);
+        while len > 0 {
+            let i = self.queue.get(head).copied().unwrap_or(0) as usize;
+            head = (head + 1) % cap;
+            len -= 1;
+            if let Some(x) = self.inq.get_mut(i) {
+                *x = 0;
+            }
+            let qi = self.q.get(i).copied().unwrap_or(0);
+            let Some(gi) = self.groups.get(i) else {
+                continue;
+            };
+            let (s, c) = (gi.astart as usize, gi.acount as usize);
+            for k in s..s + c {
+                let Some(l) = self.links.get(k).copied() else {
+                    break;
+                };
+                let j = l.j as usize;
+                let Some(gj) = self.groups.get(j) else {
+                    continue;
+                };
+                let inside = usize::from(gj.x0) > x0
+                    && usize::from(gj.x1) < x1
+                    && usize::from(gj.y0) > y0
+                    && usize::from(gj.y1) < y1;
+                if !inside {
+                    continue;
+                }
+                let nq = ((u64::from(qi) * u64::from(l.a)) >> 16) as u32;
+                if nq < self.min_affinity {
+                    continue;
+                }
+                self.reach(j, nq, tick, head, &mut len, &mut nv);
+            }
+        }
+        // Subtract the weighted magnitudes of reached groups whose centroid is inside.
+        let mut sub = 0u64;
+        for k in 0..nv {
+            let g = self.visited.get(k).copied().unwrap_or(0) as usize;
+            let Some(gr) = self.groups.get(g) else {
+                continue;
+            };
+            let (px, py) = (usize::from(gr.px), usize::from(gr.py));
+            if px >= b.x0 && px < b.x1 && py >= b.y0 && py < b.y1 {
+                let q = u64::from(self.q.get(g).copied().unwrap_or(0));
+                sub += (u64::from(gr.m) * q) >> 16;
+            }
+        }
+        let s = ub.saturating_sub(sub);
+        let v = (u128::from(s) << 16) / u128::from(self.den(b));
+        v.min(u128::from(u32::MAX)) as u32
+    }
+
+    /// Coordinate descent on the four sides from steps (`sr`, `sc`) halving down to 1.
+    fn refine(&mut self, mut b: B, mut score: u32, rs: usize, cs: usize) -> (B, u32) {
+        let (mut sr, mut sc) = (rs / 2, cs / 2);
+        while sr > 0 || sc > 0 {
+            for side in 0..4 {
+                let step = if side % 2 == 0 { sr } else { sc };
+                if step == 0 {
+                    continue;
+                }
+                for up in [false, true] {
+                    let mut t = b;
+                    let v = match side {
+                        0 => &mut t.y0,
+                        1 => &mut t.x0,
+                        2 => &mut t.y1,
+                        _ => &mut t.x1,
+                    };
+                    if up {
+                        *v += step;
+                    } else if *v >= step {
+                        *v -= step;
+                    } else {
+                        continue;
+                    }
+                    if t.x1 > self.w || t.y1 > self.h || t.x1 < t.x0 + 2 || t.y1 < t.y0 + 2 {
+                        continue;
+                    }
+                    let s = self.score(&t);
+                    if s > score {
+                        score = s;
+                        b = t;
+                    }
+                }
+            }
+            sr /= 2;
+            sc /= 2;
+        }
+        (b, score)
+    }
+}
+
+/// Min-heap push on `heap[..len]` by score; returns true when a box was pushed out (or `p` was
+/// not stored).
+fn heap_push(heap: &mut [Proposal], len: &mut usize, p: Proposal) -> bool {
+    let cap = heap.len();
+    if cap == 0 {
+        return true;
+    }
+    if *len < cap {
+        let mut i = *len;
+        heap[i] = p;
+        *len += 1;
+        while i > 0 {
+            let parent = (i - 1) / 2;
+            if heap[parent].score <= heap[i].score {
+                break;
+            }
+            heap.swap(parent, i);
+            i = parent;
+        }
+        return false;
+    }
+    if p.score <= heap[0].score {
+        return true;
+    }
+    heap[0] = p;
+    let mut i = 0;
+    loop {
+        let (l, r) = (2 * i + 1, 2 * i + 2);
+        let mut m = i;
+        if l < cap && heap[l].score < heap[m].score {
+            m = l;
+        }
+        if r < cap && heap[r].score < heap[m].score {
+            m = r;
+        }
+        if m == i {
+            break;
+        }
+        heap.swap(m, i);
+        i = m;
+    }
+    true
+}
+
+/// A working length in frame pixels (as [`LayerFrame::to_frame`] scales sizes).
+fn to_frame_len(n: usize, shift: i8) -> u32 {
+    let v = if shift < 0 {
+        n * 2
+    } else if shift > 0 {
+        n.div_ceil(2)
+    } else {
+        n
+    };
+    v as u32
+}
+
+/// Edge-box proposals of one layer: `edges` **u16 Q0.16** and `orient` (**u16, π/65536
+/// units**, from [`crate::edge_forest::orient::orientation`]) of the layer's working image;
+/// `frame` maps working to frame coordinates; with `prior`, boxes are kept only if it admits
+/// them in frame coordinates, and window sizes (and rows) it rejects are not searched. `out`
+/// receives boxes in frame coordinates, scores **Q16.16**, best first, after NMS at β; kept
+/// boxes beyond `out.len()` and candidates pushed out of the candidate store are counted as
+/// overflow. `scratch` needs [`scratch_len`] bytes.
+pub fn propose(
+    config: &EdgeBoxConfig,
+    edges: ImageView<'_, u16>,
+    orient: ImageView<'_, u16>,
+    frame: &LayerFrame,
+    prior: Option<&SizePrior<'_>>,
+    scratch: &mut [u8],
+    out: &mut [Proposal],
+) -> Result<ProposalCount, Error> {
+    config.validate()?;
+    let (w, h) = (edges.width(), edges.height());
+    if (orient.width(), orient.height()) != (w, h) {
+        return Err(Error::SizeMismatch {
+            expected: (w, h),
+            got: (orient.width(), orient.height()),
+        });
+    }
+    if frame.working_size() != (w, h) {
+        return Err(Error::SizeMismatch {
+            expected: frame.working_size(),
+            got: (w, h),
+        });
+    }
+    if w > MAX_SIDE || h > MAX_SIDE {
+        return Err(Error::ParameterOutOfRange);
+    }
+    let needed = scratch_len(config, w, h, out.len());
+    if scratch.len() < needed {
+        return Err(Error::BufferTooSmall {
+            needed,
+            got: scratch.len(),
+        });
+    }
+    let n = w * h;
+    let gcap = group_cap(config, n);
+    let mut arena = Arena::new(scratch);
+    let lab: &mut [u32] = arena.take(n + 1)?;
+    let stack: &mut [u32] = arena.take(n + 1)?;
+    let rmass: &mut [u32] = arena.take(n + 1)?;
+    let e = |i: usize| edges.get(i % w, i / w).unwrap_or(0);
+    let o = |i: usize| orient.get(i % w, i / w).unwrap_or(0);
+
+    // 1. Chains.
+    const UNSEEN: u32 = u32::MAX;
+    for (i, l) in lab.iter_mut().take(n).enumerate() {
+        *l = if e(i) > config.edge_min_mag {
+            UNSEEN
+        } else {
+            0
+        };
+    }
+    let mut raw = 0u32;
+    for seed in 0..n {
+        if lab[seed] != UNSEEN {
+            continue;
+        }
+        raw += 1;
+        lab[seed] = raw;
+        let mut mass = u32::from(e(seed));
+        let mut sum = 0u32;
+        let mut top = 0usize;
+        stack[top] = seed as u32;
+        top += 1;
+        'grow: while top > 0 {
+            top -= 1;
+            let c = stack[top] as usize;
+            let (cx, cy) = (c % w, c / w);
+            let oc = o(c);
+            for (dx, dy) in NEIGHBOURS {
+                let (nx, ny) = (cx as isize + dx, cy as isize + dy);
+                if nx < 0 || ny < 0 || nx as usize >= w || ny as usize >= h {
+                    continue;
+                }
+                let q = ny as usize * w + nx as usize;
+                if lab[q] != UNSEEN {
+                    continue;
+                }
+                let d = odiff(o(q), oc);
+                if sum + d > config.edge_merge_thr {
+                    break 'grow;
+                }
+                sum += d;
+                lab[q] = raw;
+                mass = mass.saturating_add(u32::from(e(q)));
+                if top < stack.len() {
+                    stack[top] = q as u32;
+                    top += 1;
+                }
+            }
+        }
+        rmass[raw as usize] = mass;
+    }
+
+    // Weak groups' pixels join strong neighbours.
+    let strong = |r: u32, rmass: &[u32]| r != 0 && rmass[r as usize] > config.cluster_min_mag;
+    let mut weak = 0usize;
+    for p in 0..n {
+        if lab[p] != 0 && !strong(lab[p], rmass) {
+            stack[weak] = p as u32;
+            weak += 1;
+        }
+    }
+    loop {
+        let mut changed = false;
+        let mut keep = 0usize;
+        for k in 0..weak {
+            let p = stack[k] as usize;
+            let (px, py) = (p % w, p / w);
+            let op = o(p);
+            let mut best: Option<(u32, u32)> = None;
+            for (dx, dy) in NEIGHBOURS {
+                let (nx, ny) = (px as isize + dx, py as isize + dy);
+                if nx < 0 || ny < 0 || nx as usize >= w || ny as usize >= h {
+                    continue;
+                }
+                let q = ny as usize * w + nx as usize;
+                if !strong(lab[q], rmass) {
+                    continue;
+                }
+                let d = odiff(o(q), op);
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, lab[q]));
+                }
+            }
+            match best {
+                Some((_, g)) => {
+                    lab[p] = g;
+                    changed = true;
+                }
+                None => {
+                    stack[keep] = p as u32;
+                    keep += 1;
+                }
+            }
+        }
+        weak = keep;
+        if !changed {
+            break;
+        }
+    }
+    for k in 0..weak {
+        let p = stack[k] as usize;
+        lab[p] = 0;
+    }
+
+    // Compact ids in raster order of first appearance.
+    for r in 1..=raw as usize {
+        if rmass[r] > config.cluster_min_mag {
+            rmass[r] = UNSEEN;
+        } else {
+            rmass[r] = 0;
+        }
+    }
+    let mut ng = 0usize;
+    for p in 0..n {
+        let r = lab[p] as usize;
+        if r == 0 {
+            continue;
+        }
+        if rmass[r] == UNSEEN {
+            ng += 1;
+            if ng > gcap {
+                // Count the rest to report what was needed.
+                let mut more = ng;
+                for q in p + 1..n {
+                    let r = lab[q] as usize;
+                    if r != 0 && rmass[r] == UNSEEN {
+                        rmass[r] = 0;
+                        more += 1;
+                    }
+                }
+                return Err(Error::BufferTooSmall {
+                    needed: more,
+                    got: gcap,
+                });
+            }
+            rmass[r] = ng as u32;
+        }
+        lab[p] = rmass[r];
+    }
+
+    // Group statistics.
+    let groups: &mut [Group] = arena.take(gcap + 1)?;
+    let acc: &mut [Acc] = arena.take(gcap + 1)?;
+    for g in groups.iter_mut() {
+        g.x0 = u16::MAX;
+        g.y0 = u16::MAX;
+    }
+    for p in 0..n {
+        let g = lab[p] as usize;
+        if g == 0 {
+            continue;
+        }
+        let (x, y) = (p % w, p / w);
+        let ev = u64::from(e(p));
+        let (c2, s2) = cos_sin_double(o(p));
+        let gr = &mut groups[g];
+        gr.m = gr.m.saturating_add(ev as u32);
+        gr.pcount += 1;
+        gr.x0 = gr.x0.min(x as u16);
+        gr.y0 = gr.y0.min(y as u16);
+        gr.x1 = gr.x1.max(x as u16);
+        gr.y1 = gr.y1.max(y as u16);
+        let a = &mut acc[g];
+        a.sx += x as u64 * ev;
+        a.sy += y as u64 * ev;
+        a.sc += c2 * ev as i64;
+        a.ss += s2 * ev as i64;
+    }
+    let mut start = 0u32;
+    for g in 1..=ng {
+        let gr = &mut groups[g];
+        let a = &acc[g];
+        let m = u64::from(gr.m).max(1);
+        // The exact sums (not the saturated m) give the centroid.
+        let mx = a.sx.checked_mul(256).map_or(0, |v| (v + m / 2) / m);
+        let my = a.sy.checked_mul(256).map_or(0, |v| (v + m / 2) / m);
+        gr.cx = (mx as u32).min(((w - 1) as u32) << 8);
+        gr.cy = (my as u32).min(((h - 1) as u32) << 8);
+        gr.px = ((gr.cx + 128) >> 8).min((w - 1) as u32) as u16;
+        gr.py = ((gr.cy + 128) >> 8).min((h - 1) as u32) as u16;
+        gr.o = half_angle(a.sc, a.ss);
+        gr.pstart = start;
+        start += gr.pcount;
+    }
+
+    // Pixel lists by group (counting sort into `stack`), cursors in `cur`.
+    let cur: &mut [u32] = arena.take(gcap + 1)?;
+    for g in 1..=ng {
+        cur[g] = groups[g].pstart;
+    }
+    for p in 0..n {
+        let g = lab[p] as usize;
+        if g != 0 {
+            let c = cur[g] as usize;
+            if c < stack.len() {
+                stack[c] = p as u32;
+            }
+            cur[g] += 1;
+        }
+    }
+
+    // 2. Affinities.
+    let links: &mut [Link] = arena.take(config.max_affinities as usize)?;
+    let seen = cur;
+    seen.fill(0);
+    let mut nl = 0usize;
+    let mut needed_links = 0usize;
+    for i in 1..=ng {
+        let gi = groups[i];
+        let astart = nl;
+        for k in gi.pstart as usize..(gi.pstart + gi.pcount) as usize {
+            let p = stack.get(k).copied().unwrap_or(0) as usize;
+            let (px, py) = (p % w, p / w);
+            for dy in -2isize..=2 {
+                for dx in -2isize..=2 {
+                    let (nx, ny) = (px as isize + dx, py as isize + dy);
+                    if nx < 0 || ny < 0 || nx as usize >= w || ny as usize >= h {
+                        continue;
+                    }
+                    let j = lab[ny as usize * w + nx as usize] as usize;
+                    if j == 0 || j == i || seen[j] == i as u32 {
+                        continue;
+                    }
+                    seen[j] = i as u32;
+                    let a = affinity(&gi, &groups[j], config.gamma);
+                    if a < u32::from(config.min_affinity) {
+                        continue;
+                    }
+                    needed_links += 1;
+                    if let Some(l) = links.get_mut(nl) {
+                        *l = Link { j: j as u32, a };
+                        nl += 1;
+                    }
+                }
+            }
+        }
+        groups[i].astart = astart as u32;
+        groups[i].acount = (nl - astart) as u32;
+    }
+    if needed_links > links.len() {
+        return Err(Error::BufferTooSmall {
+            needed: needed_links,
+            got: links.len(),
+        });
+    }
+
+    // Integral images: group magnitudes at centroids, grouped pixel magnitudes.
+    let w1 = w + 1;
+    let gi_img: &mut [u64] = arena.take(w1 * (h + 1))?;
+    let pi_img: &mut [u64] = arena.take(w1 * (h + 1))?;
+    for g in 1..=ng {
+        let gr = &groups[g];
+        let at = (usize::from(gr.py) + 1) * w1 + usize::from(gr.px) + 1;
+        gi_img[at] += u64::from(gr.m);
+    }
+    for y in 0..h {
+        let mut rg = 0u64;
+        let mut rp = 0u64;
+        for x in 0..w {
+            let p = y * w + x;
+            let at = (y + 1) * w1 + x + 1;
+            rg += gi_img[at];
+            if lab[p] != 0 {
+                rp += u64::from(e(p));
+            }
+            gi_img[at] = gi_img[at - w1] + rg;
+            pi_img[at] = pi_img[at - w1] + rp;
+        }
+    }
+
+    // Normaliser table.
+    let den: &mut [u64] = arena.take(2 * (w + h) + 1)?;
+    for (p, d) in den.iter_mut().enumerate() {
+        let p = p as u64;
+        let k = u32::from(config.kappa_halves);
+        let whole = p.pow(k / 2);
+        *d = if k % 2 == 1 {
+            whole * isqrt128(u128::from(p) << 32) as u64
+        } else {
+            whole << 16
+        };
+    }
+
+    let stamp: &mut [u32] = arena.take(gcap + 1)?;
+    let q: &mut [u32] = arena.take(gcap + 1)?;
+    let queue: &mut [u32] = arena.take(gcap + 1)?;
+    let visited: &mut [u32] = arena.take(gcap + 1)?;
+    let inq: &mut [u8] = arena.take(gcap + 1)?;
+    let cands: &mut [Proposal] = arena.take(cand_cap(config, out.len()))?;
+    let mut sc = Scorer {
+        w,
+        h,
+        lab,
+        groups,
+        links,
+        gi: gi_img,
+        pi: pi_img,
+        den,
+        min_affinity: u32::from(config.min_affinity),
+        stamp,
+        q,
+        inq,
+        queue,
+        visited,
+        tick: 0,
+    };
+
+    // 3.-4. Windows.
+    let mut nc = 0usize;
+    let mut dropped = 0usize;
+    let a = u128::from(config.alpha);
+    let one = 1u128 << 16;
+    let max_ar = u128::from(config.max_aspect_ratio) << 32;
+    // Aspect ratios ar_i in Q32: i = 0, 1, … up and then down.
+    let step_num = one + a;
+    let step_den = 2 * a;
+    let mut imax = 0u32;
+    {
+        let mut ar = 1u128 << 32;
+        loop {
+            let next = ar * step_num / step_den;
+            if next > max_ar {
+                break;
+            }
+            ar = next;
+            imax += 1;
+        }
+    }
+    let pos_step = |b: usize| -> usize {
+        let s = (b as u128 * (one - a) / (one + a)) as usize;
+        s.max(2)
+    };
+    for ii in 0..=2 * imax {
+        let i = ii as i64 - i64::from(imax);
+        let mut ar = 1u128 << 32;
+        for _ in 0..i.unsigned_abs() {
+            ar = if i > 0 {
+                ar * step_num / step_den
+            } else {
+                ar * step_den / step_num
+            };
+        }
+        let mut s2 = u128::from(config.min_box_area) << 16;
+        loop {
+            let bw = ((isqrt128(s2 * ar) + (1 << 23)) >> 24) as usize;
+            let bh = ((isqrt128((s2 << 64) / ar.max(1)) + (1 << 23)) >> 24) as usize;
+            s2 = s2 * one / a;
+            if bw > w || bh > h {
+                break;
+            }
+            if bw < 2 || bh < 2 {
+                continue;
+            }
+            let mask = match prior {
+                Some(pr) => {
+                    let m =
+                        pr.size_mask(to_frame_len(bw, frame.shift), to_frame_len(bh, frame.shift));
+                    if m == 0 {
+                        continue;
+                    }
+                    m
+                }
+                None => 0,
+            };
+            let (rs, cs) = (pos_step(bh), pos_step(bw));
+            let lim = u128::from(config.min_score)
+                * u128::from(sc.den(&B {
+                    x0: 0,
+                    y0: 0,
+                    x1: bw,
+                    y1: bh,
+                }));
+            for y0 in (0..=h - bh).step_by(rs) {
+                if let Some(pr) = prior {
+                    let fr = frame.to_frame(Rect::new(0, y0 as u32, bw as u32, bh as u32));
+                    let row = u64::from(fr.y) + u64::from(fr.h / 2);
+                    if !pr.mask_has_row(mask, row) {
+                        continue;
+                    }
+                }
+                for x0 in (0..=w - bw).step_by(cs) {
+                    let b = B {
+                        x0,
+                        y0,
+                        x1: x0 + bw,
+                        y1: y0 + bh,
+                    };
+                    if u128::from(sc.bound(&b)) << 16 <= lim {
+                        continue;
+                    }
+                    let s = sc.score(&b);
+                    if s <= config.min_score {
+                        continue;
+                    }
+                    let p = Proposal {
+                        x: x0 as u32,
+                        y: y0 as u32,
+                        w: bw as u32,
+                        h: bh as u32,
+                        score: s,
+                    };
+                    // Step sizes ride along in the heap: recomputed from the size below.
+                    if heap_push(cands, &mut nc, p) {
+                        dropped += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    // 5.-6. Refine, map to the frame, filter by the prior.
+    let mut kept = 0usize;
+    for k in 0..nc {
+        let c = cands[k];
+        let b = B::from_proposal(&c);
+        let (rs, cs) = (pos_step(c.h as usize), pos_step(c.w as usize));
+        let (b, s) = sc.refine(b, c.score, rs, cs);
+        if s <= config.min_score {
+            continue;
+        }
+        let fr = frame.to_frame(b.rect());
+        if prior.is_some_and(|pr| !pr.admits(fr)) || fr.is_empty() {
+            continue;
+        }
+        cands[kept] = Proposal {
+            x: fr.x,
+            y: fr.y,
+            w: fr.w,
+            h: fr.h,
+            score: s,
+        };
+        kept += 1;
+    }
+    let list = &mut cands[..kept];
+    list.sort_unstable_by(|a, b| {
+        b.score
+            .cmp(&a.score)
+            .then(a.y.cmp(&b.y))
+            .then(a.x.cmp(&b.x))
+            .then(a.h.cmp(&b.h))
+            .then(a.w.cmp(&b.w))
+    });
+    let mut beta = u64::from(config.beta);
+    let mut nk = 0usize;
+    for k in 0..kept {
+        let c = list[k];
+        let r = c.rect();
+        if list[..nk]
+            .iter()
+            .any(|k| k.rect().iou_at_least(&r, beta, 65536))
+        {
+            continue;
+        }
+        list[nk] = c;
+        nk += 1;
+        if config.eta < 65536 && beta > 32768 {
+            beta = (beta * u64::from(config.eta)) >> 16;
+        }
+    }
+    let count = nk.min(out.len());
+    out[..count].copy_from_slice(&list[..count]);
+    Ok(ProposalCount {
+        count,
+        overflow: nk - count + dropped,
+    })
+}
+
+/// The 8-neighbourhood.
+const NEIGHBOURS: [(isize, isize); 8] = [
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 1),
+    (-1, -1),
+    (1, -1),
+    (-1, 1),
+];
+
+/// Affinity of two groups, Q0.16: `(|t_i·d̂|·|t_j·d̂|)^γ` with `t` the unit tangents (normal
+/// turned by π/2) and `d` the centroid difference.
+fn affinity(gi: &Group, gj: &Group, gamma: u8) -> u32 {
+    let dx = i64::from(gj.cx) - i64::from(gi.cx);
+    let dy = i64::from(gj.cy) - i64::from(gi.cy);
+    let d2 = (dx * dx + dy * dy) as u128;
+    if d2 == 0 {
+        return 0;
+    }
+    let (ci, si) = cos_sin(gi.o);
+    let (cj, sj) = cos_sin(gj.o);
+    // Tangent (−sin, cos) dotted with d: Q0.16 · Q.8 = Q.24.
+    let ti = (-si * dx + ci * dy).unsigned_abs() as u128;
+    let tj = (-sj * dx + cj * dy).unsigned_abs() as u128;
+    // ti·tj / |d|² is Q.48 / Q.16 = Q.32; shift to Q0.16.
+    let base = ((ti * tj / d2) >> 16).min(65536) as u64;
+    let mut a = 65536u64;
+    for _ in 0..gamma {
+        a = (a * base) >> 16;
+    }
+    a as u32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::edge_forest::orient;
+    extern crate std;
+    use std::{vec, vec::Vec};
+
+    /// Edge map from ASCII art: `#` full strength, `+` half, anything else 0.
+    fn art(rows: &[&str]) -> (Vec<u16>, usize, usize) {
+        let h = rows.len();
+        let w = rows[0].len();
+        let mut v = vec![0u16; w * h];
+        for (y, r) in rows.iter().enumerate() {
+            for (x, ch) in r.bytes().enumerate() {
+                v[y * w + x] = match ch {
+                    b'#' => 65535,
+                    b'+' => 32768,
+                    _ => 0,
+                };
+            }
+        }
+        (v, w, h)
+    }
+
+    fn orientation_of(e: &[u16], w: usize, h: usize) -> Vec<u16> {
+        let mut s = vec![0u8; orient::scratch_len(w, h)];
+        let mut o = vec![0u16; w * h];
+        orient::orientation(ImageView::new(e, w, h).unwrap(), &mut s, &mut o).unwrap();
+        o
+    }
+
+    fn run(
+        config: &EdgeBoxConfig,
+        e: &[u16],
+        w: usize,
+        h: usize,
+        frame: &LayerFrame,
+        prior: Option<&SizePrior<'_>>,
+        cap: usize,
+    ) -> (Vec<Proposal>, ProposalCount) {
+        let o = orientation_of(e, w, h);
+        let mut scratch = vec![0u8; scratch_len(config, w, h, cap)];
+        let mut out = vec![Proposal::default(); cap];
+        let c = propose(
+            config,
+            ImageView::new(e, w, h).unwrap(),
+            ImageView::new(&o, w, h).unwrap(),
+            frame,
+            prior,
+            &mut scratch,
+            &mut out,
+        )
+        .unwrap();
+        out.truncate(c.count);
+        (out, c)
+    }
+
+    fn frame0(w: usize, h: usize) -> LayerFrame {
+        LayerFrame {
+            rect: Rect::new(0, 0, w as u32, h as u32),
+            shift: 0,
+        }
+    }
+
+    fn rectangle(w: usize, h: usize, r: Rect) -> Vec<u16> {
+        let mut e = vec![0u16; w * h];
+        for y in r.y..r.y + r.h {
+            for x in r.x..r.x + r.w {
+                let ring = x == r.x || y == r.y || x == r.x + r.w - 1 || y == r.y + r.h - 1;
+                if ring {
+                    e[y as usize * w + x as usize] = 60000;
+                }
+            }
+        }
+        e
+    }
+
+    #[test]
+    fn one_rectangle_outline_is_the_top_box() {
+        let (w, h) = (64, 48);
+        let target = Rect::new(17, 11, 24, 18);
+        let e = rectangle(w, h, target);
+        let (boxes, c) = run(&EdgeBoxConfig::default(), &e, w, h, &frame0(w, h), None, 50);
+        assert!(c.count > 0);
+        let top = boxes[0].rect();
+        assert!(
+            top.iou_at_least(&target, 8, 10),
+            "top {top:?} vs {target:?}: {boxes:?}"
+        );
+        for p in &boxes {
+            assert!(p.rect().fits_in(w, h));
+        }
+        assert!(boxes.windows(2).all(|p| p[0].score >= p[1].score));
+    }
+
+    #[test]
+    fn the_outline_in_ascii_art() {
+        let (e, w, h) = art(&[
+            "................................",
+            "................................",
+            "................................",
+            "......##################........",
+            "......#................#........",
+            "......#................#........",
+            "......#................#........",
+            "......#................#........",
+            "......#................#........",
+            "......#................#........",
+            "......#................#........",
+            "......#................#........",
+            "......##################........",
+            "................................",
+            "................................",
+            "................................",
+        ]);
+        let (boxes, _) = run(&EdgeBoxConfig::default(), &e, w, h, &frame0(w, h), None, 20);
+        // Edge boxes enclose their edges: the outline (6, 3, 18, 10) grown by one pixel.
+        let target = Rect::new(5, 2, 20, 12);
+        assert!(boxes[0].rect().iou_at_least(&target, 8, 10), "{boxes:?}");
+    }
+
+    #[test]
+    fn empty_map_gives_no_box() {
+        let (w, h) = (40, 30);
+        let e = vec![0u16; w * h];
+        let (boxes, c) = run(&EdgeBoxConfig::default(), &e, w, h, &frame0(w, h), None, 10);
+        assert!(boxes.is_empty());
+        assert_eq!(c.overflow, 0);
+    }
+
+    #[test]
+    fn boxes_map_to_the_frame_and_obey_the_prior() {
+        let (w, h) = (64, 48);
+        let target = Rect::new(17, 11, 24, 18);
+        let e = rectangle(w, h, target);
+        // Working image is the half-size view of frame rect (100, 200, 128, 96).
+        let frame = LayerFrame {
+            rect: Rect::new(100, 200, 128, 96),
+            shift: -1,
+        };
+        let (boxes, _) = run(&EdgeBoxConfig::default(), &e, w, h, &frame, None, 50);
+        let want = Rect::new(100 + 34, 200 + 22, 48, 36);
+        assert!(boxes[0].rect().iou_at_least(&want, 8, 10), "{boxes:?}");
+        // A prior whose only band wants small boxes rejects the big one.
+        let band = crate::proposals::SizeBand {
+            row_lo: 0,
+            row_hi: 1000,
+            h_lo: 1,
+            h_hi: 20,
+            w_lo: 1,
+            w_hi: 20,
+            area_lo: 1,
+            area_hi: 400,
+        };
+        let mut bytes = vec![0u8; 28];
+        crate::proposals::prior::encode_into(&[band], &mut bytes).unwrap();
+        let prior = SizePrior::parse(&bytes).unwrap();
+        let (boxes, _) = run(
+            &EdgeBoxConfig::default(),
+            &e,
+            w,
+            h,
+            &frame,
+            Some(&prior),
+            50,
+        );
+        assert!(!boxes.is_empty());
+        for b in &boxes {
+            assert!(prior.admits(b.rect()), "{b:?}");
+            assert!(b.w <= 20 && b.h <= 20);
+        }
+    }
+
+    #[test]
+    fn tiny_capacity_reports_overflow() {
+        let (w, h) = (64, 48);
+        let mut e = rectangle(w, h, Rect::new(5, 5, 20, 16));
+        let e2 = rectangle(w, h, Rect::new(36, 20, 22, 20));
+        for (a, b) in e.iter_mut().zip(&e2) {
+            *a = (*a).max(*b);
+        }
+        let (_, full) = run(
+            &EdgeBoxConfig::default(),
+            &e,
+            w,
+            h,
+            &frame0(w, h),
+            None,
+            1000,
+        );
+        assert!(full.count > 2, "{full:?}");
+        let (boxes, c) = run(&EdgeBoxConfig::default(), &e, w, h, &frame0(w, h), None, 2);
+        assert_eq!(boxes.len(), 2);
+        assert_eq!(c.count, 2);
+        assert_eq!(c.overflow, full.count - 2);
+    }
+
+    #[test]
+    fn bad_sizes_and_parameters_error() {
+        let (w, h) = (20, 10);
+        let e = vec![0u16; w * h];
+        let o = vec![0u16; w * h];
+        let cfg = EdgeBoxConfig::default();
+        let mut out = [Proposal::default(); 4];
+        let mut s = vec![0u8; scratch_len(&cfg, w, h, 4)];
+        let ev = ImageView::new(&e, w, h).unwrap();
+        let ov = ImageView::new(&o[..w * (h - 1)], w, h - 1).unwrap();
+        assert!(matches!(
+            propose(&cfg, ev, ov, &frame0(w, h), None, &mut s, &mut out),
+            Err(Error::SizeMismatch { .. })
+        ));
+        let ov = ImageView::new(&o, w, h).unwrap();
+        assert!(matches!(
+            propose(&cfg, ev, ov, &frame0(w + 1, h), None, &mut s, &mut out),
+            Err(Error::SizeMismatch { .. })
+        ));
+        let mut small = vec![0u8; s.len() - 1];
+        assert!(matches!(
+            propose(&cfg, ev, ov, &frame0(w, h), None, &mut small, &mut out),
+            Err(Error::BufferTooSmall { .. })
+        ));
+        let bad = EdgeBoxConfig {
+            alpha: 65536,
+            ..cfg
+        };
+        assert_eq!(
+            propose(&bad, ev, ov, &frame0(w, h), None, &mut s, &mut out),
+            Err(Error::ParameterOutOfRange)
+        );
+        let bad = EdgeBoxConfig { gamma: 0, ..cfg };
+        assert_eq!(
+            propose(&bad, ev, ov, &frame0(w, h), None, &mut s, &mut out),
+            Err(Error::ParameterOutOfRange)
+        );
+    }
+
+    #[test]
+    fn group_cap_is_reported() {
+        // Isolated dots, each its own strong group.
+        let (w, h) = (30, 30);
+        let mut e = vec![0u16; w * h];
+        for y in (0..h).step_by(3) {
+            for x in (0..w).step_by(3) {
+                e[y * w + x] = 65535;
+            }
+        }
+        let o = vec![0u16; w * h];
+        let cfg = EdgeBoxConfig {
+            max_groups: 10,
+            ..EdgeBoxConfig::default()
+        };
+        let mut s = vec![0u8; scratch_len(&cfg, w, h, 4)];
+        let mut out = [Proposal::default(); 4];
+        let r = propose(
+            &cfg,
+            ImageView::new(&e, w, h).unwrap(),
+            ImageView::new(&o, w, h).unwrap(),
+            &frame0(w, h),
+            None,
+            &mut s,
+            &mut out,
+        );
+        assert_eq!(
+            r,
+            Err(Error::BufferTooSmall {
+                needed: 100,
+                got: 10
+            })
+        );
+    }
+
+    #[test]
+    fn affinity_of_collinear_and_parallel_groups() {
+        let g = |cx: u32, cy: u32, o: u16| Group {
+            cx: cx << 8,
+            cy: cy << 8,
+            o,
+            ..Group::default()
+        };
+        // Two pieces of one vertical edge (normal along x, O = 0) stacked vertically.
+        let a = affinity(&g(10, 10, 0), &g(10, 20, 0), 2);
+        assert!(a > 65000, "{a}");
+        // Side by side across the normal: no affinity.
+        let a = affinity(&g(10, 10, 0), &g(20, 10, 0), 2);
+        assert!(a < 10, "{a}");
+        // 45 degrees off for both: (cos² 45°)² = 1/4.
+        let a = affinity(&g(10, 10, 0), &g(20, 20, 0), 2);
+        assert!((a as i64 - 16384).abs() < 100, "{a}");
+    }
+
+    #[test]
+    fn half_angle_and_double_angle_agree() {
+        for o in (0..65536u32).step_by(997) {
+            let (c, s) = cos_sin_double(o as u16);
+            let back = half_angle(c * 1000, s * 1000);
+            assert!(odiff(back, o as u16) <= 8, "{o} -> {back}");
+        }
+    }
+
+    #[test]
+    fn isqrt128_is_exact() {
+        for n in [
+            0u128,
+            1,
+            2,
+            3,
+            4,
+            15,
+            16,
+            17,
+            1 << 64,
+            (1 << 100) + 12345,
+            u128::MAX,
+        ] {
+            let r = isqrt128(n);
+            assert!(r * r <= n);
+            assert!((r + 1).checked_mul(r + 1).is_none_or(|s| s > n));
+        }
+    }
+}
