@@ -29,7 +29,12 @@ pub fn learn(boxes: &[(Rect, usize)], bands: usize, margin: u32) -> Vec<SizeBand
     ) else {
         return Vec::new();
     };
-    let frame_h = boxes.iter().map(|&(_, h)| h as u64).max().unwrap_or(0).max(hi + 1);
+    let frame_h = boxes
+        .iter()
+        .map(|&(_, h)| h as u64)
+        .max()
+        .unwrap_or(0)
+        .max(hi + 1);
     let span = hi - lo + 1;
     let sat16 = |v: u64| v.min(u64::from(u16::MAX)) as u16;
     let mut out = Vec::new();
