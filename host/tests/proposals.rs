@@ -121,7 +121,7 @@ fn fixed_point_matches_the_float_reference() {
             .iter()
             .map(|&v| f64::from(v) * std::f64::consts::PI / 65536.0)
             .collect();
-        let fl = propose_float(&fc, &ef, &of, w, h, &frame(w, h), None, 1000);
+        let fl = propose_float(&fc, &ef, &of, (w, h), &frame(w, h), None, 1000);
         for b in fl.iter().take(100) {
             total += 1;
             if let Some(m) = fx.iter().find(|p| iou(&p.rect(), &b.rect) >= 0.9) {

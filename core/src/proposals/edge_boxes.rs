@@ -577,6 +577,8 @@ fn to_frame_len(n: usize, shift: i8) -> u32 {
 /// receives boxes in frame coordinates, scores **Q16.16**, best first, after NMS at β; kept
 /// boxes beyond `out.len()` and candidates pushed out of the candidate store are counted as
 /// overflow. `scratch` needs [`scratch_len`] bytes.
+// The loops walk several parallel per-pixel and per-group buffers by index.
+#[allow(clippy::needless_range_loop)]
 pub fn propose(
     config: &EdgeBoxConfig,
     edges: ImageView<'_, u16>,

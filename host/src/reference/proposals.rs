@@ -216,14 +216,13 @@ impl Search<'_> {
 }
 
 /// Edge-box proposals of one layer in float: `edges` in [0, 1] and `orient` (normal,
-/// radians), `w` x `h` working pixels; boxes in frame pixels, best first, after NMS; at most
+/// radians), `w` x `h` working pixels given as `(w, h)`; boxes in frame pixels, best first, after NMS; at most
 /// `capacity`.
 pub fn propose_float(
     c: &FloatConfig,
     edges: &[f64],
     orient: &[f64],
-    w: usize,
-    h: usize,
+    (w, h): (usize, usize),
     frame: &LayerFrame,
     prior: Option<&SizePrior<'_>>,
     capacity: usize,
