@@ -45,7 +45,7 @@
 //!
 //! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists, raw
 //! group masses) and 2 u64 integral images, 28 bytes, so **28 MB per Mpixel**, plus per group
-//! (`max_groups`, default 65536: 5.2 MB) 92 bytes, 8 bytes per affinity link (`max_affinities`,
+//! (`max_groups`, default 65536: 6.4 MB) 97 bytes, 8 bytes per affinity link (`max_affinities`,
 //! default 2^19: 4.2 MB), 20 bytes per candidate and 8 per perimeter length.
 
 use super::prior::SizePrior;
