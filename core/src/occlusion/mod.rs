@@ -19,14 +19,16 @@
 //!
 //! Per-edge statistics are over the edge's own pixels in the id map (its `len` in the table is
 //! not used), n of them; region statistics over every pixel of the label map with that label.
-//! Side statistics (features 9-19) are 0 when either region has no pixel. All divisions floor
-//! (toward zero for the signed one); quantities are exact integers before the one division.
+//! Side statistics (features 9-19) are 0 when either region has no pixel. Every feature is an
+//! exact integer quotient rounded to nearest once (halves away from zero), except the standard
+//! deviation (floors of the variance and its root in 2^-8 and 2^-4 LSB, then a rounding) and the chi-square distances (a
+//! floor per bin in units of 2^-20, then one rounding of the sum).
 //!
 //! | # | constant | meaning | format |
 //! |---|---|---|---|
 //! | 0 | [`F_E_MEAN`] | mean E over the edge's pixels | Q0.16 |
 //! | 1 | [`F_E_MAX`] | max E | Q0.16 |
-//! | 2 | [`F_E_STD`] | population standard deviation of E: `⌊√⌊(nΣE² − (ΣE)²)/n²⌋⌋` | Q0.16 |
+//! | 2 | [`F_E_STD`] | population standard deviation of E: `⌊(⌊√⌊256(nΣE² − (ΣE)²)/n²⌋⌋ + 8) / 16⌋` | Q0.16 |
 //! | 3 | [`F_LENGTH`] | n, the edge's pixel count | integer |
 //! | 4 | [`F_ORIENT_COS`] | `(Sxx − Syy)/(Sxx + Syy)`, S the central second moments of the pixels' (x, y); +1 horizontal, −1 vertical, 0 if the sum is 0 | signed Q0.16 |
 //! | 5 | [`F_ORIENT_SIN`] | `|2 Sxy|/(Sxx + Syy)` (0 if the sum is 0) | Q0.16 |
@@ -175,13 +177,24 @@ fn same_size<A: Copy, B: Copy>(a: &ImageView<'_, A>, b: &ImageView<'_, B>) -> Re
     Ok(())
 }
 
-/// Floor of `num / den` for non-negative `num`, positive `den`; 0 when `den` is 0.
+/// `num / den` rounded to nearest (halves up), for non-negative `num`; 0 when `den` is 0.
 #[inline]
 fn div(num: u128, den: u128) -> i32 {
     if den == 0 {
         0
     } else {
-        (num / den).min(i32::MAX as u128) as i32
+        ((num + den / 2) / den).min(i32::MAX as u128) as i32
+    }
+}
+
+/// `num / den` rounded to nearest (halves away from zero), for positive `den`.
+#[inline]
+fn div_signed(num: i128, den: i128) -> i32 {
+    let r = div(num.unsigned_abs(), den.unsigned_abs());
+    if num < 0 {
+        -r
+    } else {
+        r
     }
 }
 
@@ -283,8 +296,11 @@ pub fn features(
         if n > 0 {
             f[F_E_MEAN] = div(a.se.into(), n);
             f[F_E_MAX] = a.max as i32;
-            let var = (n * u128::from(a.se2) - u128::from(a.se) * u128::from(a.se)) / (n * n);
-            f[F_E_STD] = crate::channels::gradient::isqrt(var as u64) as i32;
+            // Variance in units of 2^-8 LSB², its root in 2^-4 LSB, rounded to LSB.
+            let var =
+                ((n * u128::from(a.se2) - u128::from(a.se) * u128::from(a.se)) << 8) / (n * n);
+            let root = crate::channels::gradient::isqrt(var as u64);
+            f[F_E_STD] = ((root + 8) >> 4) as i32;
             f[F_LENGTH] = a.n as i32;
             let (sx, sy) = (i128::from(a.sx), i128::from(a.sy));
             let ni = n as i128;
@@ -293,8 +309,8 @@ pub fn features(
             let sxy = ni * i128::from(a.sxy) - sx * sy;
             let tr = sxx + syy;
             if tr > 0 {
-                f[F_ORIENT_COS] = ((sxx - syy) * 65536 / tr) as i32;
-                f[F_ORIENT_SIN] = ((2 * sxy).abs() * 65536 / tr) as i32;
+                f[F_ORIENT_COS] = div_signed((sxx - syy) * 65536, tr);
+                f[F_ORIENT_SIN] = div(((2 * sxy).unsigned_abs()) << 16, tr as u128);
             }
             f[F_ROW] = div(u128::from(a.sy) << 16, n * h as u128);
         }
@@ -468,8 +484,8 @@ mod tests {
         assert_eq!(f[0][F_ORIENT_COS], -65536);
         assert_eq!(f[0][F_ORIENT_SIN], 0);
         assert_eq!(f[0][F_ROW], 13107); // 1/5
-        assert_eq!(f[0][F_AREA_MIN], 19660); // 12/40
-        assert_eq!(f[0][F_AREA_MAX], 19660);
+        assert_eq!(f[0][F_AREA_MIN], 19661); // 12/40 = 19660.8
+        assert_eq!(f[0][F_AREA_MAX], 19661);
         assert_eq!(&f[0][F_DMEAN_I..F_DMEAN_I + 3], &[25600, 76800, 25600]);
         assert_eq!(f[0][F_MEAN_I_MIN], 25600);
         assert_eq!(f[0][F_MEAN_I_MAX], 51200);
@@ -488,7 +504,7 @@ mod tests {
         assert_eq!(f[2][F_E_MEAN], 40000);
         assert_eq!(&f[2][F_DMEAN_I..F_DMEAN_I + 3], &[12800, 25600, 25600]);
         assert_eq!(f[2][F_CHI2_COLOUR], 43691);
-        assert_eq!(f[2][F_L1_COLOUR], 43690);
+        assert_eq!(f[2][F_L1_COLOUR], 43691);
         assert_eq!(f[2][F_MEAN_I_MIN], 25600);
         assert_eq!(f[2][F_MEAN_I_MAX], 38400);
     }
