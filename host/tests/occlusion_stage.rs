@@ -2,6 +2,8 @@
 //! reference, the `OCCL` section round trip, bad sections and inputs as typed errors, and the
 //! classifier's quality on held-out generated scenes.
 
+#![allow(clippy::needless_range_loop)]
+
 use proptest::prelude::*;
 use tod_core::atomic_edges::AtomicEdge;
 use tod_core::bundle::Bundle;

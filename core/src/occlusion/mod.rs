@@ -180,11 +180,9 @@ fn same_size<A: Copy, B: Copy>(a: &ImageView<'_, A>, b: &ImageView<'_, B>) -> Re
 /// `num / den` rounded to nearest (halves up), for non-negative `num`; 0 when `den` is 0.
 #[inline]
 fn div(num: u128, den: u128) -> i32 {
-    if den == 0 {
-        0
-    } else {
-        ((num + den / 2) / den).min(i32::MAX as u128) as i32
-    }
+    (num + den / 2)
+        .checked_div(den)
+        .map_or(0, |q| q.min(i32::MAX as u128) as i32)
 }
 
 /// `num / den` rounded to nearest (halves away from zero), for positive `den`.
@@ -264,9 +262,9 @@ pub fn features(
             let t = (intensity(right) - intensity(left)).unsigned_abs()
                 + (intensity(down[x]) - intensity(up[x])).unsigned_abs();
             r.n += 1;
-            for c in 0..COLOUR_CHANNELS {
-                r.sum[c] += u64::from(col[c]);
-                r.hist[c * BINS + colour_bin(c, col[c])] += 1;
+            for (c, &v) in col.iter().enumerate() {
+                r.sum[c] += u64::from(v);
+                r.hist[c * BINS + colour_bin(c, v)] += 1;
             }
             r.sum[3] += u64::from(t);
             r.hist[3 * BINS + texture_bin(t)] += 1;
@@ -356,7 +354,7 @@ fn side_features(ra: &RegionAcc, rb: &RegionAcc, f: &mut [i32; FEATURES]) {
             continue;
         }
         let d = (ha * nb - hb * na).unsigned_abs();
-        let term = (d * d << 20) / (nab as u128 * s);
+        let term = ((d * d) << 20) / (nab as u128 * s);
         if i < COLOUR_CHANNELS * BINS {
             chi_c += term;
             l1_c += d;

@@ -8,6 +8,9 @@
 //! `tod_core::occlusion`; colour bins and texture bins are the core's own functions (they are
 //! integer maps of integer inputs, exact in both).
 
+// Dense linear algebra and per-channel loops read clearer with indices.
+#![allow(clippy::needless_range_loop)]
+
 use anyhow::{bail, ensure, Result};
 use tod_core::atomic_edges::AtomicEdge;
 use tod_core::occlusion::{

@@ -14,6 +14,9 @@
 //! boundary tracer in the spec's convention (§3: between differently labelled right/down
 //! neighbours, mark the pixel with the larger edge value).
 
+// Dense linear algebra and per-channel loops read clearer with indices.
+#![allow(clippy::needless_range_loop)]
+
 use crate::reference::occlusion::LinearScore;
 use crate::rng::Rng;
 use anyhow::{bail, ensure, Result};
@@ -115,7 +118,7 @@ pub fn edge_labels(
     table: &[AtomicEdge],
     gt_boundary: &[bool],
 ) -> Vec<f64> {
-    let height = if width == 0 { 0 } else { edge_id.len() / width };
+    let height = edge_id.len().checked_div(width).unwrap_or(0);
     let near = dilate(gt_boundary, width, height, GT_RADIUS);
     let mut hits = vec![(0usize, 0usize); table.len()];
     for (i, &id) in edge_id.iter().enumerate().take(width * height) {
@@ -360,7 +363,7 @@ pub fn simple_atomic_edges(
     width: usize,
 ) -> (Vec<u16>, Vec<AtomicEdge>) {
     let n = labels.len().min(edges.len());
-    let height = if width == 0 { 0 } else { n / width };
+    let height = n.checked_div(width).unwrap_or(0);
     let mut ids = vec![0u16; n];
     let mut table: Vec<AtomicEdge> = Vec::new();
     let mut index: HashMap<(u16, u16), usize> = HashMap::new();
@@ -648,4 +651,92 @@ pub fn scene_sample(s: &ToyScene) -> Result<OcclusionSample> {
         features: feats,
         labels: edge_labels(&s.edge_id, w, &s.table, &gt),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(rows: &[&str]) -> (Vec<u16>, usize) {
+        let w = rows[0].len();
+        (
+            rows.iter()
+                .flat_map(|r| r.bytes().map(|b| u16::from(b - b'0')))
+                .collect(),
+            w,
+        )
+    }
+
+    #[test]
+    fn gt_boundaries_mark_obstacles_and_instances() {
+        // Label ids: road 1 with an obstacle 2 (instance 1); the top row is ignore (0) with the
+        // same instance value 0 as the road, so the road edge is not an object boundary.
+        let (lab, w) = grid(&["0000", "1111", "1221", "1111"]);
+        let lab: Vec<u8> = lab.iter().map(|&v| v as u8).collect();
+        let inst: Vec<u16> = lab.iter().map(|&l| u16::from(l == 2)).collect();
+        let b = gt_boundaries(&inst, &lab, w, 4);
+        let got: Vec<u8> = b.iter().map(|&v| u8::from(v)).collect();
+        assert_eq!(got, [0, 0, 0, 0, 0, 1, 1, 0, 1, 1, 1, 1, 0, 1, 1, 0]);
+        // Another object of the instance map (value 7 on ignore pixels).
+        let mut inst2 = inst.clone();
+        inst2[0] = 7;
+        let b = gt_boundaries(&inst2, &lab, w, 4);
+        assert!(b[0] && b[1] && b[4] && !b[2]);
+    }
+
+    #[test]
+    fn atomic_edges_and_labels_by_hand() {
+        let (labels, w) = grid(&["0011", "0011", "2222"]);
+        let mut e = vec![0u16; 12];
+        e[2] = 9; // the right pixel of the first 0|1 pair is the stronger one
+        let (ids, table) = simple_atomic_edges(&labels, &e, w);
+        assert_eq!(
+            table,
+            [
+                AtomicEdge { a: 0, b: 1, len: 2 },
+                AtomicEdge { a: 0, b: 2, len: 1 },
+                AtomicEdge { a: 1, b: 2, len: 2 },
+            ]
+        );
+        // (1,0) loses to (2,0); (1,1) is taken by the 0|1 pair before its down pair, so the
+        // 0-2 edge keeps only (0,1).
+        assert_eq!(ids, [0, 0, 1, 0, 2, 1, 3, 3, 0, 0, 0, 0]);
+        // Ground truth along the bottom row only: the 0-2 and 1-2 edges (row 1) are within
+        // 2 px; the 0-1 edge has one pixel at row 0 (distance 2) and one at row 1 (1).
+        let mut gt = vec![false; 12];
+        gt[8..12].fill(true);
+        assert_eq!(edge_labels(&ids, w, &table, &gt), [1.0, 1.0, 1.0]);
+        let mut gt = vec![false; 12];
+        gt[8] = true; // (0,2): reaches (0,1), (1,1), (0,0) but not (2,0) or (2,1) or (3,1)
+        assert_eq!(edge_labels(&ids, w, &table, &gt), [0.0, 1.0, 0.0]);
+    }
+
+    #[test]
+    fn ridge_recovers_a_linear_rule_and_encodes_it() {
+        let mut rng = Rng::new(5);
+        let mut s = OcclusionSample::default();
+        for _ in 0..500 {
+            let mut x = [0i32; FEATURES];
+            for v in x.iter_mut() {
+                *v = rng.below(65536) as i32;
+            }
+            x[3] = 7; // a constant feature gets weight 0
+            s.labels
+                .push(0.2 + f64::from(x[0]) / 65536.0 * 0.5 - f64::from(x[5]) / 65536.0 * 0.1);
+            s.features.push(x);
+        }
+        let m = train(&[s], 1e-6).unwrap();
+        let lin = m.linear();
+        assert!((lin.weights[0] * 65536.0 - 0.5).abs() < 1e-6);
+        assert!((lin.weights[5] * 65536.0 + 0.1).abs() < 1e-6);
+        assert_eq!(lin.weights[3], 0.0);
+        assert!((lin.bias - 0.2).abs() < 1e-6);
+        let bytes = encode(&m);
+        assert_eq!(bytes.len(), SECTION_LEN);
+        assert!(tod_core::occlusion::OcclusionModel::parse(&bytes).is_ok());
+        let q = quantised(&m);
+        for j in 0..FEATURES {
+            assert!((q.weights[j] - lin.weights[j]).abs() <= lin.weights[j].abs() * 2f64.powi(-29));
+        }
+    }
 }
