@@ -306,3 +306,36 @@ fn occlusion_map_matches_float() {
         .zip(&s.edge_id)
         .all(|(&v, &id)| id != 0 || v == 0));
 }
+
+/// γ sweep on the held-out scenes (float model on fixed features), printed for the record.
+#[test]
+fn gamma_sweep() {
+    let samples: Vec<OcclusionSample> = (0..60)
+        .map(|s| scene_sample(&toy_scene(s, W, H)).unwrap())
+        .collect();
+    let test: Vec<OcclusionSample> = (1000..1030)
+        .map(|s| scene_sample(&toy_scene(s, W, H)).unwrap())
+        .collect();
+    let labels: Vec<f64> = test.iter().flat_map(|s| s.labels.iter().copied()).collect();
+    for gamma in [1e-3, 1.0, 100.0, 1e4, 1e5] {
+        let lin = train(&samples, gamma).unwrap().linear();
+        let scores: Vec<f64> = test
+            .iter()
+            .flat_map(|s| s.features.iter().map(|f| lin.response(&f.map(f64::from))))
+            .collect();
+        println!("γ {gamma:>8}: held-out AP {:.3}", average_precision(&scores, &labels));
+    }
+    // One feature at a time, for the record.
+    for j in 0..FEATURES {
+        let scores: Vec<f64> = test
+            .iter()
+            .flat_map(|s| s.features.iter().map(move |f| f64::from(f[j])))
+            .collect();
+        let neg: Vec<f64> = scores.iter().map(|v| -v).collect();
+        println!(
+            "feature {j:2} alone: AP {:.3} (negated {:.3})",
+            average_precision(&scores, &labels),
+            average_precision(&neg, &labels)
+        );
+    }
+}
