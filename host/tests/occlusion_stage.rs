@@ -323,7 +323,10 @@ fn gamma_sweep() {
             .iter()
             .flat_map(|s| s.features.iter().map(|f| lin.response(&f.map(f64::from))))
             .collect();
-        println!("γ {gamma:>8}: held-out AP {:.3}", average_precision(&scores, &labels));
+        println!(
+            "γ {gamma:>8}: held-out AP {:.3}",
+            average_precision(&scores, &labels)
+        );
     }
     // One feature at a time, for the record.
     for j in 0..FEATURES {

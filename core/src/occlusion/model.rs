@@ -139,3 +139,83 @@ pub fn score(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A section with bias `b` (units 2^-32) and the given (feature, mantissa, exponent).
+    fn section(b: i64, w: &[(usize, i32, u16)]) -> [u8; SECTION_LEN] {
+        let mut s = [0u8; SECTION_LEN];
+        s[0..4].copy_from_slice(&SECTION_VERSION.to_le_bytes());
+        s[4..6].copy_from_slice(&(FEATURES as u16).to_le_bytes());
+        s[6..8].copy_from_slice(&FEATURE_FORMAT.to_le_bytes());
+        s[8..16].copy_from_slice(&b.to_le_bytes());
+        for &(j, m, e) in w {
+            let at = HEADER_LEN + j * WEIGHT_LEN;
+            s[at..at + 4].copy_from_slice(&m.to_le_bytes());
+            s[at + 4..at + 6].copy_from_slice(&e.to_le_bytes());
+        }
+        s
+    }
+
+    #[test]
+    fn scores_by_hand() {
+        // 0.25 + x0 / 65536: x0 = 16384 gives 0.5.
+        let s = section(1 << 30, &[(0, 1, 16)]);
+        let m = OcclusionModel::parse(&s).unwrap();
+        let mut x = [0i32; FEATURES];
+        x[0] = 16384;
+        assert_eq!(m.score_one(&x), 32768);
+        x[0] = 1 << 20; // clamps at 1
+        assert_eq!(m.score_one(&x), 65535);
+        x[0] = -(1 << 20); // clamps at 0
+        assert_eq!(m.score_one(&x), 0);
+        // Right shifts floor: 3 · 2^-50 is 0 in units of 2^-48, −3 · 2^-50 is −1; with a bias
+        // of exactly half an output LSB (2^-17 = 2^15 units of 2^-32) the rounding tips.
+        let s = section(1 << 15, &[(1, -3, 50)]);
+        let m = OcclusionModel::parse(&s).unwrap();
+        let mut x = [0i32; FEATURES];
+        assert_eq!(m.score_one(&x), 1);
+        x[1] = 1;
+        assert_eq!(m.score_one(&x), 0);
+        assert_eq!(m.weight(1), (-3, 50));
+        assert_eq!(m.bias(), 1 << 15);
+    }
+
+    #[test]
+    fn bad_sections_are_typed_errors() {
+        let good = section(0, &[(2, 5, 96)]);
+        assert!(OcclusionModel::parse(&good).is_ok());
+        let bad = |s: &[u8]| {
+            matches!(
+                OcclusionModel::parse(s),
+                Err(ModelError::Malformed { tag: TAG, .. })
+            )
+        };
+        for cut in 0..SECTION_LEN {
+            assert!(bad(&good[..cut]), "{cut}");
+        }
+        let mut s = good;
+        s[0] = 2;
+        assert!(bad(&s));
+        let mut s = good;
+        s[4] = 19;
+        assert!(bad(&s));
+        let mut s = good;
+        s[6] = 2;
+        assert!(bad(&s));
+        let mut s = good;
+        s[HEADER_LEN + 2 * WEIGHT_LEN + 4] = 97;
+        assert!(bad(&s));
+        let mut s = good;
+        s[HEADER_LEN + 7] = 1;
+        assert!(bad(&s));
+        let mut out = [0u16; 1];
+        let m = OcclusionModel::parse(&good).unwrap();
+        assert!(matches!(
+            score(&m, &[[0; FEATURES]; 2], &mut out),
+            Err(Error::BufferTooSmall { needed: 2, got: 1 })
+        ));
+    }
+}
