@@ -119,6 +119,14 @@ fn model_round_trips_within_the_quantisation_bound() {
             n += 1;
         }
     }
+    // Score LSB per feature LSB: which features' rounding reaches the score most.
+    let per_lsb: Vec<String> = lin
+        .weights
+        .iter()
+        .enumerate()
+        .map(|(j, w)| format!("{j}:{:.2}", w.abs() * 65536.0))
+        .collect();
+    println!("score LSB per feature LSB: {}", per_lsb.join(" "));
     // The float weights against the decoded ones, on the training features.
     let mut max_w = 0.0f64;
     for s in &samples {
@@ -134,7 +142,7 @@ fn model_round_trips_within_the_quantisation_bound() {
     );
     assert!(max_q <= 0.5 + 1e-6, "{max_q}");
     assert!(max_w <= 1e-3, "{max_w}");
-    assert!(max_full <= 8.0 && sum_full / n as f64 <= 3.5, "{max_full}");
+    assert!(max_full <= 1.5 && sum_full / n as f64 <= 0.5, "{max_full}");
 }
 
 #[test]
@@ -341,4 +349,26 @@ fn gamma_sweep() {
             average_precision(&neg, &labels)
         );
     }
+}
+
+#[test]
+fn ucm_fusion_matches_float() {
+    let mut r = tod_host::rng::Rng::new(11);
+    let o: Vec<u16> = (0..W * H).map(|_| r.below(65536) as u16).collect();
+    let u: Vec<u16> = (0..W * H).map(|_| r.below(65536) as u16).collect();
+    let mut out = vec![0u16; W * H];
+    occlusion::fuse_with_ucm(
+        ImageView::new(&o, W, H).unwrap(),
+        ImageView::new(&u, W, H).unwrap(),
+        &mut out,
+    )
+    .unwrap();
+    let want = reference::fuse_with_ucm(&o, &u);
+    let max = out
+        .iter()
+        .zip(&want)
+        .map(|(&a, &b)| (f64::from(a) - b).abs())
+        .fold(0.0, f64::max);
+    println!("UCM fusion: max {max:.4} LSB");
+    assert!(max <= 0.5 + 1e-6, "{max}");
 }

@@ -9,7 +9,9 @@
 //! 2. [`score`]: the linear (ridge-regression) classifier's occlusion score per edge, u16 Q0.16
 //!    clamped to [0, 1], from the `OCCL` section ([`OcclusionModel`]);
 //! 3. [`occlusion_map`]: the layer's occlusion edge map O, u16 Q0.16: at a boundary pixel of
-//!    edge k, `round(score_k · E / 65536)` (the paper's score-weighted edge), 0 elsewhere.
+//!    edge k, `round(score_k · E / 65536)` (the paper's score-weighted edge), 0 elsewhere;
+//! 4. [`fuse_with_ucm`]: the release's alternative `O² + (1 − O)·U` with an ultrametric contour
+//!    map U, normalised by its maximum.
 //!
 //! Colour is read in an integer opponent space: `I = R + G + B` (0..=765),
 //! `O1 = R − G + 255` (0..=510), `O2 = R + G − 2B + 510` (0..=1020), each histogrammed into 8
@@ -33,8 +35,8 @@
 //! | 4 | [`F_ORIENT_COS`] | `(Sxx − Syy)/(Sxx + Syy)`, S the central second moments of the pixels' (x, y); +1 horizontal, −1 vertical, 0 if the sum is 0 | signed Q0.16 |
 //! | 5 | [`F_ORIENT_SIN`] | `|2 Sxy|/(Sxx + Syy)` (0 if the sum is 0) | Q0.16 |
 //! | 6 | [`F_ROW`] | mean pixel row (0 = top) / height | Q0.16 |
-//! | 7 | [`F_AREA_MIN`] | smaller side's pixel count / (width · height) | Q0.16 |
-//! | 8 | [`F_AREA_MAX`] | larger side's pixel count / (width · height) | Q0.16 |
+//! | 7 | [`F_AREA_MIN`] | smaller side's pixel count / (width · height) | Q0.24 (fine: sides are small fractions of the image) |
+//! | 8 | [`F_AREA_MAX`] | larger side's pixel count / (width · height) | Q0.24 |
 //! | 9-11 | [`F_DMEAN_I`].. | `|mean_a − mean_b|` of I, O1, O2 | 1/256 of the channel's integer unit |
 //! | 12 | [`F_DMEAN_T`] | `|mean_a − mean_b|` of T | 1/256 of T's unit |
 //! | 13, 14 | [`F_MEAN_I_MIN`], [`F_MEAN_I_MAX`] | smaller / larger side mean of I | 1/256 |
@@ -70,9 +72,9 @@ pub const F_ORIENT_COS: usize = 4;
 pub const F_ORIENT_SIN: usize = 5;
 /// Mean row / height, Q0.16.
 pub const F_ROW: usize = 6;
-/// Smaller side's area / image area, Q0.16.
+/// Smaller side's area / image area, Q0.24.
 pub const F_AREA_MIN: usize = 7;
-/// Larger side's area / image area, Q0.16.
+/// Larger side's area / image area, Q0.24.
 pub const F_AREA_MAX: usize = 8;
 /// Side mean difference of I (then O1, O2 at +1, +2), 1/256 units.
 pub const F_DMEAN_I: usize = 9;
@@ -316,8 +318,8 @@ pub fn features(
             return Err(Error::ParameterOutOfRange);
         };
         let (na, nb) = (u128::from(ra.n), u128::from(rb.n));
-        f[F_AREA_MIN] = div(na.min(nb) << 16, area);
-        f[F_AREA_MAX] = div(na.max(nb) << 16, area);
+        f[F_AREA_MIN] = div(na.min(nb) << 24, area);
+        f[F_AREA_MAX] = div(na.max(nb) << 24, area);
         if na == 0 || nb == 0 {
             continue;
         }
@@ -403,6 +405,45 @@ pub fn occlusion_map(
     Ok(())
 }
 
+/// The release's alternative edge map (spec §4), `F = O² + (1 − O)·U` normalised by its
+/// maximum: `O` an occlusion map and `U` an ultrametric contour map, both u16 Q0.16 and of the
+/// same size; `out` (tightly packed, `width · height`) u16 Q0.16 with the maximum at 65535
+/// (all 0 when F is 0 everywhere). F is formed exactly in Q0.32 (`o² + (65536 − o)·u`) and
+/// rounded once: `round(F · 65535 / max F)`. In the release O is the per-edge score on the
+/// edge's pixels (unverified); [`occlusion_map`] with an all-65535 edge map gives that.
+pub fn fuse_with_ucm(
+    occ: ImageView<'_, u16>,
+    ucm: ImageView<'_, u16>,
+    out: &mut [u16],
+) -> Result<(), Error> {
+    same_size(&occ, &ucm)?;
+    let (w, h) = (occ.width(), occ.height());
+    if out.len() < w * h {
+        return Err(Error::BufferTooSmall {
+            needed: w * h,
+            got: out.len(),
+        });
+    }
+    let fused = |o: u16, u: u16| {
+        let (o, u) = (u64::from(o), u64::from(u));
+        o * o + (65536 - o) * u
+    };
+    let mut max = 0u64;
+    for (orow, urow) in occ.rows().zip(ucm.rows()) {
+        for (&o, &u) in orow.iter().zip(urow) {
+            max = max.max(fused(o, u));
+        }
+    }
+    for ((dst, orow), urow) in out.chunks_mut(w).zip(occ.rows()).zip(ucm.rows()) {
+        for ((d, &o), &u) in dst.iter_mut().zip(orow).zip(urow) {
+            *d = (u128::from(fused(o, u)) * 65535 + u128::from(max / 2))
+                .checked_div(u128::from(max))
+                .map_or(0, |v| v.min(65535) as u16);
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     extern crate std;
@@ -482,8 +523,8 @@ mod tests {
         assert_eq!(f[0][F_ORIENT_COS], -65536);
         assert_eq!(f[0][F_ORIENT_SIN], 0);
         assert_eq!(f[0][F_ROW], 13107); // 1/5
-        assert_eq!(f[0][F_AREA_MIN], 19661); // 12/40 = 19660.8
-        assert_eq!(f[0][F_AREA_MAX], 19661);
+        assert_eq!(f[0][F_AREA_MIN], 5033165); // 12/40 · 2^24 = 5033164.8
+        assert_eq!(f[0][F_AREA_MAX], 5033165);
         assert_eq!(&f[0][F_DMEAN_I..F_DMEAN_I + 3], &[25600, 76800, 25600]);
         assert_eq!(f[0][F_MEAN_I_MIN], 25600);
         assert_eq!(f[0][F_MEAN_I_MAX], 51200);
@@ -494,7 +535,7 @@ mod tests {
         assert_eq!(f[1][F_E_STD], 0);
         assert_eq!(f[1][F_ORIENT_COS], 65536);
         assert_eq!(f[1][F_ROW], 26214);
-        assert_eq!(f[1][F_AREA_MAX], 26214); // 16/40
+        assert_eq!(f[1][F_AREA_MAX], 6710886); // 16/40 · 2^24 = 6710886.4
         assert_eq!(&f[1][F_DMEAN_I..F_DMEAN_I + 3], &[12800, 51200, 51200]);
         assert_eq!(f[1][F_CHI2_COLOUR], 65536);
         // Edge 2: B over C, 4 px; I falls in the same bin, O1 and O2 differ: 2/3.
@@ -561,6 +602,27 @@ mod tests {
             &mut out,
         );
         assert!(matches!(r, Err(Error::SizeMismatch { .. })));
+    }
+
+    #[test]
+    fn ucm_fusion_by_hand() {
+        // O = 1/2, U = 1/2: 1/4 + 1/4 = 1/2; O = 0, U = 1/4: 1/4; O = 1 (65535): ≈ 1, the max.
+        let o = [32768u16, 0, 65535, 0];
+        let u = [32768u16, 16384, 0, 0];
+        let mut out = [9u16; 4];
+        fn v(d: &[u16]) -> ImageView<'_, u16> {
+            ImageView::new(d, 2, 2).unwrap()
+        }
+        fuse_with_ucm(v(&o), v(&u), &mut out).unwrap();
+        // max = 65535² (Q0.32); 2^31·65535/65535² = 32768.5 → 32769 (halves up).
+        assert_eq!(out, [32769, 16384, 65535, 0]);
+        let z = [0u16; 4];
+        fuse_with_ucm(v(&z), v(&z), &mut out).unwrap();
+        assert_eq!(out, [0; 4]);
+        assert!(matches!(
+            fuse_with_ucm(v(&z), v(&z), &mut out[..3]),
+            Err(Error::BufferTooSmall { .. })
+        ));
     }
 
     #[test]

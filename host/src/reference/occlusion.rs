@@ -3,7 +3,8 @@
 //! f64, with no rounding anywhere.
 //!
 //! Every feature is given in the same unit as the core's fixed-point feature (a Q0.16 feature
-//! as its real value times 65536, a 1/256 feature times 256, the pixel count as a count), so
+//! as its real value times 65536, a Q0.24 one times 2^24, a 1/256 feature times 256, the pixel
+//! count as a count), so
 //! the two can be compared per feature in LSB. Definitions: the table in
 //! `tod_core::occlusion`; colour bins and texture bins are the core's own functions (they are
 //! integer maps of integer inputs, exact in both).
@@ -131,8 +132,8 @@ pub fn features(inp: &OcclusionInput<'_>) -> Result<Vec<[f64; FEATURES]>> {
                 inp.regions
             );
         };
-        f[F_AREA_MIN] = ra.n.min(rb.n) / area * 65536.0;
-        f[F_AREA_MAX] = ra.n.max(rb.n) / area * 65536.0;
+        f[F_AREA_MIN] = ra.n.min(rb.n) / area * 16_777_216.0;
+        f[F_AREA_MAX] = ra.n.max(rb.n) / area * 16_777_216.0;
         if ra.n > 0.0 && rb.n > 0.0 {
             for c in 0..4 {
                 f[F_DMEAN_I + c] = (ra.sum[c] / ra.n - rb.sum[c] / rb.n).abs() * 256.0;
@@ -199,5 +200,22 @@ pub fn occlusion_map(edges: &[u16], edge_id: &[u16], scores: &[f64]) -> Vec<f64>
                 None => 0.0,
             },
         )
+        .collect()
+}
+
+/// The release's fused map `O² + (1 − O)·U` (O, U in Q0.16 read as value / 65536), normalised
+/// so its maximum is 65535 (all 0 when it is 0 everywhere), in f64.
+pub fn fuse_with_ucm(occ: &[u16], ucm: &[u16]) -> Vec<f64> {
+    let f: Vec<f64> = occ
+        .iter()
+        .zip(ucm)
+        .map(|(&o, &u)| {
+            let (o, u) = (f64::from(o) / 65536.0, f64::from(u) / 65536.0);
+            o * o + (1.0 - o) * u
+        })
+        .collect();
+    let max = f.iter().copied().fold(0.0, f64::max);
+    f.iter()
+        .map(|v| if max > 0.0 { v / max * 65535.0 } else { 0.0 })
         .collect()
 }
