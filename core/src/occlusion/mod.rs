@@ -23,8 +23,8 @@
 //! not used), n of them; region statistics over every pixel of the label map with that label.
 //! Side statistics (features 9-19) are 0 when either region has no pixel. Every feature is an
 //! exact integer quotient rounded to nearest once (halves away from zero), except the standard
-//! deviation (floors of the variance and its root in 2^-8 and 2^-4 LSB, then a rounding) and the chi-square distances (a
-//! floor per bin in units of 2^-20, then one rounding of the sum).
+//! deviation (floors of the variance and its root in 2^-8 and 2^-4 LSB, then a rounding) and
+//! the chi-square distances (a floor per bin in units of 2^-20, then one rounding of the sum).
 //!
 //! | # | constant | meaning | format |
 //! |---|---|---|---|
@@ -33,16 +33,16 @@
 //! | 2 | [`F_E_STD`] | population standard deviation of E: `⌊(⌊√⌊256(nΣE² − (ΣE)²)/n²⌋⌋ + 8) / 16⌋` | Q0.16 |
 //! | 3 | [`F_LENGTH`] | n, the edge's pixel count | integer |
 //! | 4 | [`F_ORIENT_COS`] | `(Sxx − Syy)/(Sxx + Syy)`, S the central second moments of the pixels' (x, y); +1 horizontal, −1 vertical, 0 if the sum is 0 | signed Q0.16 |
-//! | 5 | [`F_ORIENT_SIN`] | `|2 Sxy|/(Sxx + Syy)` (0 if the sum is 0) | Q0.16 |
+//! | 5 | [`F_ORIENT_SIN`] | `abs(2 Sxy)/(Sxx + Syy)` (0 if the sum is 0) | Q0.16 |
 //! | 6 | [`F_ROW`] | mean pixel row (0 = top) / height | Q0.16 |
 //! | 7 | [`F_AREA_MIN`] | smaller side's pixel count / (width · height) | Q0.24 (fine: sides are small fractions of the image) |
 //! | 8 | [`F_AREA_MAX`] | larger side's pixel count / (width · height) | Q0.24 |
-//! | 9-11 | [`F_DMEAN_I`].. | `|mean_a − mean_b|` of I, O1, O2 | 1/256 of the channel's integer unit |
-//! | 12 | [`F_DMEAN_T`] | `|mean_a − mean_b|` of T | 1/256 of T's unit |
+//! | 9-11 | [`F_DMEAN_I`].. | `abs(mean_a − mean_b)` of I, O1, O2 | 1/256 of the channel's integer unit |
+//! | 12 | [`F_DMEAN_T`] | `abs(mean_a − mean_b)` of T | 1/256 of T's unit |
 //! | 13, 14 | [`F_MEAN_I_MIN`], [`F_MEAN_I_MAX`] | smaller / larger side mean of I | 1/256 |
 //! | 15, 16 | [`F_MEAN_T_MIN`], [`F_MEAN_T_MAX`] | smaller / larger side mean of T | 1/256 |
 //! | 17 | [`F_CHI2_COLOUR`] | `½ Σ (p − q)²/(p + q)` over the 24 colour bins of the normalised side histograms, / 3 | Q0.16, [0, 1] |
-//! | 18 | [`F_L1_COLOUR`] | `½ Σ |p − q|` over the 24 colour bins, / 3 | Q0.16, [0, 1] |
+//! | 18 | [`F_L1_COLOUR`] | `½ Σ abs(p − q)` over the 24 colour bins, / 3 | Q0.16, [0, 1] |
 //! | 19 | [`F_CHI2_TEXTURE`] | `½ Σ (p − q)²/(p + q)` over the 8 texture bins | Q0.16, [0, 1] |
 //!
 //! Limits: the image may hold at most 2^26 pixels and be at most 65535 wide and high (so

@@ -4,8 +4,7 @@
 //!
 //! Every feature is given in the same unit as the core's fixed-point feature (a Q0.16 feature
 //! as its real value times 65536, a Q0.24 one times 2^24, a 1/256 feature times 256, the pixel
-//! count as a count), so
-//! the two can be compared per feature in LSB. Definitions: the table in
+//! count as a count), so the two can be compared per feature in LSB. Definitions: the table in
 //! `tod_core::occlusion`; colour bins and texture bins are the core's own functions (they are
 //! integer maps of integer inputs, exact in both).
 
