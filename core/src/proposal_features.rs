@@ -1,1 +1,651 @@
-//! The 20 proposal features (spec §6). Filled in by the regressor stage.
+//! The 20 proposal features of spec §6, in the release's order, one vector per box.
+//!
+//! Takes the frame (`[u8; 3]` RGB), the frame's occlusion edge map (**u16 Q0.16**, same size)
+//! and boxes in frame coordinates ([`Proposal`]); gives one `[i32; 20]` per box, every feature
+//! in **Q16.16** (value · 65536, rounded to nearest unless stated):
+//!
+//! | # | feature | range |
+//! |---|---|---|
+//! | 0 | max of the non-zero edge values (sampled) | [0, 1) |
+//! | 1 | mode of the non-zero edge values quantised to 256 levels (level `e >> 8`; the smallest level on ties), as the level's centre `(level · 256 + 128) / 65536` | [0, 1) |
+//! | 2 | fraction of the sampled non-zero edge pixels whose level is the mode | [0, 1] |
+//! | 3 | Σ edge / area over the central half-size box (exact) | [0, 1) |
+//! | 4 | #(edge > 0) / area over the central half-size box (exact) | [0, 1] |
+//! | 5 | Σ edge / (w·h) over the box (exact) | [0, 1) |
+//! | 6 | #(edge > 0) / (w·h) over the box (exact) | [0, 1] |
+//! | 7 | w·h / (W·H) | (0, 1] |
+//! | 8 | aspect w / h | (0, W] |
+//! | 9 | objectness: the proposal's edge-box score, copied (saturated to `i32::MAX`) | ≥ 0 |
+//! | 10, 11 | centre x / W, centre y / H (centre = x + w/2) | (0, 1) |
+//! | 12, 13 | w / W, h / H | (0, 1] |
+//! | 14-16 | sample standard deviation (n − 1) of H (as a fraction of the full circle), S, V (sampled) | [0, 1] |
+//! | 17-19 | per channel H, S, V: cosine distance 1 − a·b/(‖a‖‖b‖) between the box's and the ring's 16-bin histograms (sampled); 1 when either is empty | [0, 1] |
+//!
+//! Every feature is 0 (apart from the geometry) when its pixel set is empty.
+//!
+//! **Sums** (features 3-6) come from one integral image of `u64` holding, per pixel,
+//! `(edge > 0) << 40 | edge`: both box sums are exact for frames below 2^24 pixels, and the
+//! central box is `cw = max(1, w/2)`, `ch = max(1, h/2)` placed at `x + (w − cw)/2`,
+//! `y + (h − ch)/2` (integer halves), its features divided by its own area `cw·ch` (the
+//! release divides by w·h/4, the same up to rounding of the half sizes).
+//!
+//! **Sampled** features (0-2, 14-19) scan the box on a grid: stride `s` is the smallest integer
+//! with `⌈w/s⌉·⌈h/s⌉ ≤` [`MAX_SAMPLES`], samples at `x + i·s`, `y + j·s` ([`sample_stride`]).
+//! Integral histograms would need 16 bins × 3 channels × 4 bytes per pixel, far above the memory
+//! budget. The ring (box grown by `w/2` and `h/2` per side, clipped to the frame, see
+//! [`ring_rect`]) is sampled on its own grid with the stride of its own size, skipping samples
+//! inside the box. The float reference (`host/src/reference/regressor.rs`) reads the same
+//! samples.
+//!
+//! **HSV** is integer: V = max(r, g, b), S = (max − min)/max, H by the hexcone formula as the
+//! exact ratio `(sextant · Δ + n) / (6Δ)` of the full circle; histogram bins of H are decided by
+//! exact integer comparisons of that ratio against the degree boundaries of spec §6
+//! ([`H_BIN_EDGES`]), S and V by `⌊16·S⌋`, `⌊16·V⌋` (capped at 15), also exact. The standard
+//! deviations use H, S, V rounded to Q0.16 and an exact integer square root (floor).
+//!
+//! Scratch ([`scratch_len`]): the integral image, 8 · (W + 1) · (H + 1) bytes plus alignment,
+//! 16.8 MB at 2048x1024. The histograms live on the stack (1 KiB for the mode, 384 B for HSV).
+
+use crate::arena::{bytes_for, Arena};
+use crate::proposals::Proposal;
+use crate::{Error, ImageView, Rect};
+
+/// Features per box.
+pub const PROPOSAL_FEATURES: usize = 20;
+
+/// Most pixels read from one box (and from one ring) for the sampled features: keeps the cost
+/// per box bounded (about 2 k reads) whatever its size, while a box of up to 45x45 is read whole.
+pub const MAX_SAMPLES: usize = 2048;
+
+/// Edge-map quantisation for the mode: levels `e >> MODE_SHIFT` (256 levels of Q0.16).
+pub const MODE_SHIFT: u32 = 8;
+
+/// Bins of each HSV histogram.
+pub const HSV_BINS: usize = 16;
+
+/// H bin boundaries in degrees (spec §6); the last interval `[345, 361)` merges into bin 0.
+pub const H_BIN_EDGES: [u32; 18] = [
+    0, 15, 25, 45, 55, 80, 108, 140, 165, 190, 220, 255, 275, 290, 316, 330, 345, 361,
+];
+
+/// Frames must have fewer pixels than this so the packed integral sums stay exact.
+pub const MAX_PIXELS: usize = 1 << 24;
+
+/// Bit where the non-zero count starts in a packed integral value.
+const COUNT_SHIFT: u32 = 40;
+/// Mask of the edge sum in a packed integral value.
+const SUM_MASK: u64 = (1 << COUNT_SHIFT) - 1;
+/// One in Q16.16.
+const ONE: i64 = 1 << 16;
+
+/// Bytes of scratch [`prepare`] needs for a `width` x `height` frame.
+pub fn scratch_len(width: usize, height: usize) -> usize {
+    bytes_for::<u64>((width + 1).saturating_mul(height + 1))
+}
+
+/// The frame, its edge map and the packed integral image of the edge map, ready for
+/// [`features`].
+#[derive(Clone, Copy, Debug)]
+pub struct FeatureMaps<'a> {
+    rgb: ImageView<'a, [u8; 3]>,
+    edges: ImageView<'a, u16>,
+    /// (W + 1) x (H + 1), row-major; entry (x, y) sums pixels `0..x`, `0..y`.
+    integral: &'a [u64],
+    width: usize,
+    height: usize,
+}
+
+/// Checks sizes and builds the integral image in `scratch`. The returned maps borrow the frame
+/// and the edge map (no copy is made).
+pub fn prepare<'a>(
+    rgb: ImageView<'a, [u8; 3]>,
+    edges: ImageView<'a, u16>,
+    scratch: &'a mut [u8],
+) -> Result<FeatureMaps<'a>, Error> {
+    let (width, height) = (rgb.width(), rgb.height());
+    if (edges.width(), edges.height()) != (width, height) {
+        return Err(Error::SizeMismatch {
+            expected: (width, height),
+            got: (edges.width(), edges.height()),
+        });
+    }
+    if width.saturating_mul(height) >= MAX_PIXELS {
+        return Err(Error::ParameterOutOfRange);
+    }
+    let stride = width + 1;
+    let mut arena = Arena::new(scratch);
+    let integral: &mut [u64] = arena.take(stride * (height + 1))?;
+    for (y, row) in edges.rows().enumerate() {
+        let (above, below) = integral.split_at_mut((y + 1) * stride);
+        let prev = &above[y * stride..];
+        let cur = &mut below[..stride];
+        let mut run = 0u64;
+        for (x, &e) in row.iter().enumerate() {
+            run += u64::from(e) | (u64::from(e > 0) << COUNT_SHIFT);
+            cur[x + 1] = prev[x + 1] + run;
+        }
+    }
+    Ok(FeatureMaps {
+        rgb,
+        edges,
+        integral,
+        width,
+        height,
+    })
+}
+
+impl FeatureMaps<'_> {
+    /// Frame width.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Frame height.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    fn at(&self, x: usize, y: usize) -> u64 {
+        self.integral
+            .get(y * (self.width + 1) + x)
+            .copied()
+            .unwrap_or(0)
+    }
+
+    /// (Σ edge in Q0.16 units, #(edge > 0)) over `r`, which must lie inside the frame.
+    pub fn edge_sums(&self, r: Rect) -> (u64, u64) {
+        let (x0, y0) = (r.x as usize, r.y as usize);
+        let (x1, y1) = (x0 + r.w as usize, y0 + r.h as usize);
+        // Packed fields never borrow from each other: each field's box sum is non-negative.
+        let v = self
+            .at(x1, y1)
+            .wrapping_sub(self.at(x0, y1))
+            .wrapping_sub(self.at(x1, y0))
+            .wrapping_add(self.at(x0, y0));
+        (v & SUM_MASK, v >> COUNT_SHIFT)
+    }
+}
+
+/// The sampling stride of a `w` x `h` region: the smallest `s ≥ 1` with
+/// `⌈w/s⌉ · ⌈h/s⌉ ≤ MAX_SAMPLES`.
+pub fn sample_stride(w: usize, h: usize) -> usize {
+    let mut s = 1;
+    while w.div_ceil(s).saturating_mul(h.div_ceil(s)) > MAX_SAMPLES {
+        s += 1;
+    }
+    s
+}
+
+/// The central half-size box of `r` (spec §6): `max(1, w/2)` x `max(1, h/2)`, centred with
+/// integer halves.
+pub fn central_rect(r: Rect) -> Rect {
+    let cw = (r.w / 2).max(1);
+    let ch = (r.h / 2).max(1);
+    Rect::new(r.x + (r.w - cw) / 2, r.y + (r.h - ch) / 2, cw, ch)
+}
+
+/// The rectangle around `r` whose part outside `r` is the contrast ring: `r` grown by `w/2` and
+/// `h/2` (integer halves) on every side, clipped to the `width` x `height` frame.
+pub fn ring_rect(r: Rect, width: usize, height: usize) -> Rect {
+    let (gx, gy) = (u64::from(r.w / 2), u64::from(r.h / 2));
+    let x0 = u64::from(r.x).saturating_sub(gx);
+    let y0 = u64::from(r.y).saturating_sub(gy);
+    let x1 = (r.right() + gx).min(width as u64);
+    let y1 = (r.bottom() + gy).min(height as u64);
+    Rect::new(
+        x0 as u32,
+        y0 as u32,
+        x1.saturating_sub(x0) as u32,
+        y1.saturating_sub(y0) as u32,
+    )
+}
+
+/// Integer HSV of one pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Hsv {
+    /// Hue as a fraction of the full circle, Q0.16 (rounded; 65536 wraps to 0).
+    pub h: u32,
+    /// Saturation, Q0.16 in [0, 65536] (rounded).
+    pub s: u32,
+    /// Value, Q0.16 in [0, 65536] (rounded).
+    pub v: u32,
+    /// H bin of spec §6, exact.
+    pub h_bin: u8,
+    /// S bin `min(15, ⌊16 S⌋)`, exact.
+    pub s_bin: u8,
+    /// V bin `min(15, ⌊16 V⌋)`, exact.
+    pub v_bin: u8,
+}
+
+/// `n / d` rounded to nearest, for `d > 0`.
+const fn div_round(n: u64, d: u64) -> u64 {
+    (n + d / 2) / d
+}
+
+/// Integer HSV of an RGB pixel (see the module doc).
+pub fn hsv(p: [u8; 3]) -> Hsv {
+    let [r, g, b] = p.map(u32::from);
+    let max = r.max(g).max(b);
+    let min = r.min(g).min(b);
+    let delta = max - min;
+    // Hue as the ratio num / (6·delta) of the full circle, num in [0, 6·delta).
+    let num = if delta == 0 {
+        0
+    } else if max == r {
+        if g >= b {
+            g - b
+        } else {
+            6 * delta - (b - g)
+        }
+    } else if max == g {
+        2 * delta + b - r
+    } else {
+        4 * delta + r - g
+    };
+    let den = (6 * delta).max(1);
+    // H in degrees is 360·num/den; bin i when edge[i] ≤ H < edge[i + 1], exactly.
+    let deg360 = u64::from(num) * 360;
+    let mut h_bin = 0u8;
+    for (i, pair) in H_BIN_EDGES.windows(2).enumerate() {
+        if let [lo, hi] = *pair {
+            if deg360 >= u64::from(lo) * u64::from(den) && deg360 < u64::from(hi) * u64::from(den)
+            {
+                h_bin = (i % HSV_BINS) as u8;
+            }
+        }
+    }
+    let h = (div_round(u64::from(num) << 16, u64::from(den)) & 0xFFFF) as u32;
+    let s = if max == 0 {
+        0
+    } else {
+        div_round(u64::from(delta) << 16, u64::from(max)) as u32
+    };
+    let s_bin = if max == 0 {
+        0
+    } else {
+        ((16 * delta) / max).min(15) as u8
+    };
+    let v = div_round(u64::from(max) << 16, 255) as u32;
+    let v_bin = ((16 * max) / 255).min(15) as u8;
+    Hsv {
+        h,
+        s,
+        v,
+        h_bin,
+        s_bin,
+        v_bin,
+    }
+}
+
+/// Largest `r` with `r² ≤ n` (bit by bit).
+fn isqrt_u128(n: u128) -> u128 {
+    let mut rem = n;
+    let mut root = 0u128;
+    let mut bit = 1u128 << 126;
+    while bit > n {
+        bit >>= 2;
+    }
+    while bit != 0 {
+        if rem >= root + bit {
+            rem -= root + bit;
+            root = (root >> 1) + bit;
+        } else {
+            root >>= 1;
+        }
+        bit >>= 2;
+    }
+    root
+}
+
+/// Running sums and histograms of the sampled HSV values of one pixel set.
+#[derive(Clone, Copy)]
+struct ColourStats {
+    n: u64,
+    sum: [u64; 3],
+    sq: [u64; 3],
+    hist: [[u32; HSV_BINS]; 3],
+}
+
+impl ColourStats {
+    const fn new() -> Self {
+        Self {
+            n: 0,
+            sum: [0; 3],
+            sq: [0; 3],
+            hist: [[0; HSV_BINS]; 3],
+        }
+    }
+
+    fn add(&mut self, p: Hsv) {
+        self.n += 1;
+        for (c, v) in [p.h, p.s, p.v].into_iter().enumerate() {
+            self.sum[c] += u64::from(v);
+            self.sq[c] += u64::from(v) * u64::from(v);
+        }
+        for (c, b) in [p.h_bin, p.s_bin, p.v_bin].into_iter().enumerate() {
+            if let Some(x) = self.hist[c].get_mut(usize::from(b)) {
+                *x += 1;
+            }
+        }
+    }
+
+    /// Sample standard deviation of channel `c`, Q16.16 (floor of the exact root).
+    fn std(&self, c: usize) -> i32 {
+        let n = u128::from(self.n);
+        if n < 2 {
+            return 0;
+        }
+        let (s, q) = (u128::from(self.sum[c]), u128::from(self.sq[c]));
+        // var = (n·Σx² − (Σx)²) / (n (n − 1)), in Q0.32.
+        let var = (n * q).saturating_sub(s * s) / (n * (n - 1));
+        isqrt_u128(var) as i32
+    }
+}
+
+/// Cosine distance between two histograms, Q16.16; 1 when either is empty.
+fn cosine_distance(a: &[u32; HSV_BINS], b: &[u32; HSV_BINS]) -> i32 {
+    let (mut dot, mut na, mut nb) = (0u128, 0u128, 0u128);
+    for (&x, &y) in a.iter().zip(b) {
+        let (x, y) = (u128::from(x), u128::from(y));
+        dot += x * y;
+        na += x * x;
+        nb += y * y;
+    }
+    if na == 0 || nb == 0 {
+        return ONE as i32;
+    }
+    // cos in Q0.16 = √(dot² · 2^32 / (na · nb)), floor; at most 65536.
+    let cos = isqrt_u128(((dot * dot) << 32) / (na * nb)).min(ONE as u128);
+    (ONE - cos as i64) as i32
+}
+
+/// `num / den` in Q16.16, rounded, for `den > 0`, saturated to `i32::MAX`.
+fn q16(num: u64, den: u64) -> i32 {
+    if den == 0 {
+        return 0;
+    }
+    let v = (u128::from(num) << 16) + u128::from(den / 2);
+    (v / u128::from(den)).min(i32::MAX as u128) as i32
+}
+
+/// The features of one box, which must lie inside the frame and be non-empty.
+fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES] {
+    let r = p.rect();
+    let (bw, bh) = (r.w as usize, r.h as usize);
+    let (fw, fh) = (maps.width as u64, maps.height as u64);
+    let mut f = [0i32; PROPOSAL_FEATURES];
+
+    // Sampled edge statistics and box colour.
+    let s = sample_stride(bw, bh);
+    let mut levels = [0u32; 256];
+    let (mut max_e, mut nonzero) = (0u16, 0u32);
+    let mut inner = ColourStats::new();
+    for y in (r.y as usize..r.y as usize + bh).step_by(s) {
+        let (Some(erow), Some(crow)) = (maps.edges.row(y), maps.rgb.row(y)) else {
+            continue;
+        };
+        for x in (r.x as usize..r.x as usize + bw).step_by(s) {
+            if let (Some(&e), Some(&c)) = (erow.get(x), crow.get(x)) {
+                if e > 0 {
+                    max_e = max_e.max(e);
+                    nonzero += 1;
+                    if let Some(l) = levels.get_mut(usize::from(e >> MODE_SHIFT)) {
+                        *l += 1;
+                    }
+                }
+                inner.add(hsv(c));
+            }
+        }
+    }
+    if nonzero > 0 {
+        let mut mode = 0usize;
+        for (i, &c) in levels.iter().enumerate() {
+            if c > levels[mode] {
+                mode = i;
+            }
+        }
+        f[0] = i32::from(max_e);
+        f[1] = ((mode as i32) << MODE_SHIFT) + (1 << (MODE_SHIFT - 1));
+        f[2] = q16(u64::from(levels[mode]), u64::from(nonzero));
+    }
+
+    // Exact sums.
+    let c = central_rect(r);
+    let (cs, cn) = maps.edge_sums(c);
+    // Edge sums are in Q0.16 units already: the mean is their plain quotient.
+    f[3] = div_round(cs, c.area()) as i32;
+    f[4] = q16(cn, c.area());
+    let (ws, wn) = maps.edge_sums(r);
+    f[5] = div_round(ws, r.area()) as i32;
+    f[6] = q16(wn, r.area());
+
+    // Geometry.
+    f[7] = q16(r.area(), fw * fh);
+    f[8] = q16(u64::from(r.w), u64::from(r.h));
+    f[9] = p.score.min(i32::MAX as u32) as i32;
+    f[10] = q16(2 * u64::from(r.x) + u64::from(r.w), 2 * fw);
+    f[11] = q16(2 * u64::from(r.y) + u64::from(r.h), 2 * fh);
+    f[12] = q16(u64::from(r.w), fw);
+    f[13] = q16(u64::from(r.h), fh);
+
+    // Colour spread and contrast against the ring.
+    for ch in 0..3 {
+        f[14 + ch] = inner.std(ch);
+    }
+    let g = ring_rect(r, maps.width, maps.height);
+    let gs = sample_stride(g.w as usize, g.h as usize);
+    let mut ring = ColourStats::new();
+    for y in (g.y as usize..g.bottom() as usize).step_by(gs) {
+        let Some(crow) = maps.rgb.row(y) else {
+            continue;
+        };
+        let in_rows = (r.y as usize..r.bottom() as usize).contains(&y);
+        for x in (g.x as usize..g.right() as usize).step_by(gs) {
+            if in_rows && (r.x as usize..r.right() as usize).contains(&x) {
+                continue;
+            }
+            if let Some(&c) = crow.get(x) {
+                ring.add(hsv(c));
+            }
+        }
+    }
+    for ch in 0..3 {
+        f[17 + ch] = cosine_distance(&inner.hist[ch], &ring.hist[ch]);
+    }
+    f
+}
+
+/// One feature vector per box into `out` (`out.len() ≥ boxes.len()`; extra entries are left
+/// alone). Every box must be non-empty and inside the frame (`RectOutOfBounds` otherwise,
+/// checked for all boxes before any is computed).
+pub fn features(
+    maps: &FeatureMaps<'_>,
+    boxes: &[Proposal],
+    out: &mut [[i32; PROPOSAL_FEATURES]],
+) -> Result<(), Error> {
+    if out.len() < boxes.len() {
+        return Err(Error::BufferTooSmall {
+            needed: boxes.len(),
+            got: out.len(),
+        });
+    }
+    if boxes
+        .iter()
+        .any(|b| b.rect().is_empty() || !b.rect().fits_in(maps.width, maps.height))
+    {
+        return Err(Error::RectOutOfBounds);
+    }
+    for (b, o) in boxes.iter().zip(out.iter_mut()) {
+        *o = box_features(maps, b);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::{vec, vec::Vec};
+
+    fn run(
+        rgb: &[[u8; 3]],
+        edges: &[u16],
+        w: usize,
+        h: usize,
+        boxes: &[Proposal],
+    ) -> Vec<[i32; PROPOSAL_FEATURES]> {
+        let mut scratch = vec![0u8; scratch_len(w, h)];
+        let maps = prepare(
+            ImageView::new(rgb, w, h).unwrap(),
+            ImageView::new(edges, w, h).unwrap(),
+            &mut scratch,
+        )
+        .unwrap();
+        let mut out = vec![[0; PROPOSAL_FEATURES]; boxes.len()];
+        features(&maps, boxes, &mut out).unwrap();
+        out
+    }
+
+    fn prop(x: u32, y: u32, w: u32, h: u32, score: u32) -> Proposal {
+        Proposal { x, y, w, h, score }
+    }
+
+    /// An 8x4 frame: edges written as ASCII art ('.' 0, digits d · 4096), grey left half,
+    /// pure red right half.
+    #[test]
+    fn hand_built_frame_gives_hand_computed_features() {
+        let art = ["..1.....", ".22.3...", "..2.....", "........"];
+        let (w, h) = (8, 4);
+        let edges: Vec<u16> = art
+            .iter()
+            .flat_map(|r| r.bytes())
+            .map(|c| if c == b'.' { 0 } else { u16::from(c - b'0') * 4096 })
+            .collect();
+        let rgb: Vec<[u8; 3]> = (0..w * h)
+            .map(|i| if i % w < 4 { [100, 100, 100] } else { [255, 0, 0] })
+            .collect();
+        // The left 4x4 half: nonzero 4096, 8192 x3; score 1.5.
+        let f = run(&rgb, &edges, w, h, &[prop(0, 0, 4, 4, 3 << 15)]);
+        let f = f[0];
+        assert_eq!(f[0], 8192, "max");
+        assert_eq!(f[1], (32 << 8) + 128, "mode level 32");
+        assert_eq!(f[2], 49152, "3 of 4 at the mode");
+        // Central box (1, 1, 2, 2): 8192, 8192, 0, 8192 -> mean 6144; 3 of 4 nonzero.
+        assert_eq!(f[3], 6144);
+        assert_eq!(f[4], 49152);
+        // Whole box: 4096 + 3·8192 = 28672 over 16 -> 1792; 4/16 nonzero.
+        assert_eq!(f[5], 1792);
+        assert_eq!(f[6], 16384);
+        assert_eq!(f[7], 32768, "half the frame");
+        assert_eq!(f[8], 65536, "square");
+        assert_eq!(f[9], 3 << 15);
+        assert_eq!(f[10], 16384, "centre x 2/8");
+        assert_eq!(f[11], 32768, "centre y 2/4");
+        assert_eq!(f[12], 32768);
+        assert_eq!(f[13], 65536);
+        // Uniform grey: no spread.
+        assert_eq!(&f[14..17], &[0, 0, 0]);
+        // Ring = (0, 0, 6, 4) minus box = the 2x4 red strip. Grey: H 0 (bin 0), S 0 (bin 0),
+        // V 100/255 (bin 6). Red: H 0 (bin 0), S 1 (bin 15), V 1 (bin 15).
+        assert_eq!(f[17], 0, "same H bin");
+        assert_eq!(f[18], 65536, "disjoint S bins");
+        assert_eq!(f[19], 65536, "disjoint V bins");
+
+        // The whole frame: ring is empty -> distance 1; H std 0 (all hue 0); V std of
+        // 16 x 100/255 and 16 x 1.
+        let f = run(&rgb, &edges, w, h, &[prop(0, 0, 8, 4, 0)])[0];
+        assert_eq!(f[0], 12288);
+        assert_eq!(f[1], (32 << 8) + 128, "4096, 8192 x3, 12288: mode level 32");
+        assert_eq!(&f[17..20], &[65536, 65536, 65536]);
+        assert_eq!(f[14], 0);
+        // S: 16 zeros, 16 ones; sample std = sqrt(32/(4·31)·... ) computed in f64.
+        let s_std = ((16.0 * 0.25 * 2.0) / 31.0f64).sqrt();
+        assert!((f[15] as f64 / 65536.0 - s_std).abs() < 2.0 / 65536.0, "{}", f[15]);
+    }
+
+    #[test]
+    fn mode_takes_the_smallest_level_on_ties() {
+        let (w, h) = (4, 1);
+        let edges = [300u16, 9000, 300, 9000];
+        let rgb = vec![[0u8; 3]; 4];
+        let f = run(&rgb, &edges, w, h, &[prop(0, 0, 4, 1, 0)])[0];
+        assert_eq!(f[1], 384, "level 1 (300 >> 8) ties with level 35: smaller wins");
+        assert_eq!(f[2], 32768);
+        assert_eq!(f[0], 9000);
+    }
+
+    #[test]
+    fn hue_bins_follow_the_degree_boundaries() {
+        // Pure colours: red 0°, yellow 60°, green 120°, cyan 180°, blue 240°, magenta 300°.
+        let cases = [
+            ([255, 0, 0], 0),
+            ([255, 255, 0], 4),
+            ([0, 255, 0], 6),
+            ([0, 255, 255], 8),
+            ([0, 0, 255], 10),
+            ([255, 0, 255], 13),
+        ];
+        for (c, bin) in cases {
+            assert_eq!(hsv(c).h_bin, bin, "{c:?}");
+        }
+        // 15° exactly is bin 1: r = 255, g = 63.75 is not integral; take r 240, g 60, b 0
+        // (60/240 of a sextant = 15°).
+        assert_eq!(hsv([240, 60, 0]).h_bin, 1);
+        assert_eq!(hsv([240, 59, 0]).h_bin, 0);
+        // 350° (in [345, 361)) merges into bin 0.
+        let p = hsv([240, 0, 40]);
+        assert_eq!(p.h_bin, 0);
+        assert_eq!(hsv([255, 255, 255]).s, 0);
+        assert_eq!(hsv([255, 255, 255]).v, 65536);
+        assert_eq!(hsv([255, 255, 255]).v_bin, 15);
+    }
+
+    #[test]
+    fn stride_bounds_the_samples() {
+        assert_eq!(sample_stride(45, 45), 1);
+        assert_eq!(sample_stride(46, 45), 2);
+        for (w, h) in [(1, 1), (938, 293), (2048, 1024), (1, 5000), (3, 7)] {
+            let s = sample_stride(w, h);
+            assert!(w.div_ceil(s) * h.div_ceil(s) <= MAX_SAMPLES);
+            assert!(s == 1 || w.div_ceil(s - 1) * h.div_ceil(s - 1) > MAX_SAMPLES);
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let rgb = vec![[0u8; 3]; 12];
+        let edges = vec![0u16; 12];
+        let mut scratch = vec![0u8; scratch_len(4, 3)];
+        let e = prepare(
+            ImageView::new(&rgb, 4, 3).unwrap(),
+            ImageView::new(&edges, 3, 4).unwrap(),
+            &mut scratch,
+        )
+        .unwrap_err();
+        assert!(matches!(e, Error::SizeMismatch { .. }));
+        let mut small = vec![0u8; scratch_len(4, 3) - 8];
+        assert!(prepare(
+            ImageView::new(&rgb, 4, 3).unwrap(),
+            ImageView::new(&edges, 4, 3).unwrap(),
+            &mut small,
+        )
+        .is_err());
+        let maps = prepare(
+            ImageView::new(&rgb, 4, 3).unwrap(),
+            ImageView::new(&edges, 4, 3).unwrap(),
+            &mut scratch,
+        )
+        .unwrap();
+        let mut out = [[0; PROPOSAL_FEATURES]; 2];
+        for b in [prop(1, 0, 4, 1, 0), prop(0, 0, 0, 1, 0), prop(u32::MAX, 0, 2, 2, 0)] {
+            assert_eq!(
+                features(&maps, &[b], &mut out),
+                Err(Error::RectOutOfBounds)
+            );
+        }
+        assert!(matches!(
+            features(&maps, &[prop(0, 0, 1, 1, 0); 3], &mut out),
+            Err(Error::BufferTooSmall { .. })
+        ));
+    }
+}
