@@ -1,1 +1,420 @@
-//! The per-pixel obstacle probability map (spec §7). Filled in by the regressor stage.
+//! Ranking of scored proposals and the per-pixel obstacle probability map (spec §7).
+//!
+//! [`rank`] takes the boxes of B^f ([`Proposal`], frame coordinates) with their forest scores
+//! (**u16 Q0.16**) and keeps those scoring above `min_score`, sorted by descending score (ties:
+//! the earlier box first), thinned by greedy non-maximum suppression at an exact integer IoU
+//! ratio, at most `max_kept`, as [`ScoredBox`]es.
+//!
+//! [`probability_map`] gives **u16 Q0.16** per pixel (65535 = 1) in two bands:
+//!
+//! - **in-box** pixels, covered by at least one box of the kept top half (the first
+//!   `⌈n/2⌉` of the `n` ranked boxes): `P = F + (65535 − F) · S / S_max`, with `S` the sum of
+//!   the scores of the top-half boxes covering the pixel, `S_max` its maximum over the frame and
+//!   `F` = [`ProbConfig::background_ceiling`]; this is the spec's normalised sum, mapped
+//!   affinely onto `[F, 65535]` (order between in-box pixels is unchanged);
+//! - **background** pixels, covered by no top-half box: `P = (F − 1) · b`, where `b ∈ [0, 1]`
+//!   is the mean of (a) the sum of the scores of the other kept boxes (the lower half) covering
+//!   the pixel, over its maximum, and (b) the caller's background image (u16 Q0.16, e.g. the
+//!   triangle-smoothed occlusion edge map) when one is given. So every background value is
+//!   below `F` and every in-box value at least `F` (rounding never crosses: see the code).
+//!
+//! Without a background the pixels outside every box would all be tied at 0, and a pixel
+//! metric such as the FPR at 95 % TPR would have to take all of them at once (spec §7, last
+//! bullet); the lower-half boxes and the edge map order most of them.
+//!
+//! Scratch: [`rank_scratch_len`] (one `u32` index per box) and [`map_scratch_len`] (two rows
+//! of `u32` coverage sums, built row by row from a difference array, so the map needs no
+//! frame-sized temporary).
+
+use crate::arena::{bytes_for, Arena};
+use crate::proposals::Proposal;
+use crate::{Error, ImageView, Rect};
+
+/// A kept box with its score.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub struct ScoredBox {
+    /// Left column (frame pixels).
+    pub x: u32,
+    /// Top row.
+    pub y: u32,
+    /// Width.
+    pub w: u32,
+    /// Height.
+    pub h: u32,
+    /// Forest score, **u16 Q0.16**.
+    pub score: u16,
+    /// Zero; keeps the record 20 bytes with no implicit padding.
+    pub reserved: u16,
+}
+
+impl ScoredBox {
+    /// The box as a [`Rect`].
+    pub const fn rect(&self) -> Rect {
+        Rect::new(self.x, self.y, self.w, self.h)
+    }
+}
+
+/// Parameters of ranking and of the probability map.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ProbConfig {
+    /// Boxes must score strictly above this, Q0.16. Default 16384 (0.25, spec §7).
+    pub min_score: u16,
+    /// NMS drops a box whose IoU with a kept one is at least `num / den`. Default 7/10 (spec §7).
+    pub nms_iou: (u64, u64),
+    /// Most boxes kept. Default 1000 (spec §7).
+    pub max_kept: usize,
+    /// Band split between background and in-box values, Q0.16: in-box ≥ this, background
+    /// below. Default 4096 (1/16): leaves 15/16 of the range to the in-box ranking, while the
+    /// background still has 4096 levels to order its pixels.
+    pub background_ceiling: u16,
+}
+
+impl Default for ProbConfig {
+    fn default() -> Self {
+        Self {
+            min_score: 16384,
+            nms_iou: (7, 10),
+            max_kept: 1000,
+            background_ceiling: 4096,
+        }
+    }
+}
+
+/// Bytes of scratch [`rank`] needs for `boxes` input boxes.
+pub fn rank_scratch_len(boxes: usize) -> usize {
+    bytes_for::<u32>(boxes)
+}
+
+/// Keeps the boxes scoring above `min_score`, sorted by descending score (stable: ties by
+/// position in `boxes`), greedy NMS, at most `max_kept`, into `out`; returns the count.
+/// `scores[i]` is the score of `boxes[i]`; `out` must hold `min(max_kept, boxes.len())`.
+pub fn rank(
+    config: &ProbConfig,
+    boxes: &[Proposal],
+    scores: &[u16],
+    scratch: &mut [u8],
+    out: &mut [ScoredBox],
+) -> Result<usize, Error> {
+    if scores.len() != boxes.len() {
+        return Err(Error::SizeMismatch {
+            expected: (boxes.len(), 1),
+            got: (scores.len(), 1),
+        });
+    }
+    let (num, den) = config.nms_iou;
+    if den == 0 || num > den || boxes.len() > u32::MAX as usize {
+        return Err(Error::ParameterOutOfRange);
+    }
+    let cap = config.max_kept.min(boxes.len());
+    if out.len() < cap {
+        return Err(Error::BufferTooSmall {
+            needed: cap,
+            got: out.len(),
+        });
+    }
+    let mut arena = Arena::new(scratch);
+    let order: &mut [u32] = arena.take(boxes.len())?;
+    let mut n = 0;
+    for (i, &s) in scores.iter().enumerate() {
+        if s > config.min_score {
+            if let Some(o) = order.get_mut(n) {
+                *o = i as u32;
+                n += 1;
+            }
+        }
+    }
+    let order = order.get_mut(..n).unwrap_or(&mut []);
+    let score_of = |i: u32| scores.get(i as usize).copied().unwrap_or(0);
+    // (score descending, index ascending) is a total order, so the unstable sort is stable.
+    order.sort_unstable_by(|&a, &b| score_of(b).cmp(&score_of(a)).then(a.cmp(&b)));
+    let mut kept = 0;
+    for &i in order.iter() {
+        if kept == cap {
+            break;
+        }
+        let Some(b) = boxes.get(i as usize) else {
+            continue;
+        };
+        let r = b.rect();
+        let suppressed = out
+            .get(..kept)
+            .unwrap_or(&[])
+            .iter()
+            .any(|k| k.rect().iou_at_least(&r, num, den));
+        if !suppressed {
+            if let Some(o) = out.get_mut(kept) {
+                *o = ScoredBox {
+                    x: b.x,
+                    y: b.y,
+                    w: b.w,
+                    h: b.h,
+                    score: score_of(i),
+                    reserved: 0,
+                };
+                kept += 1;
+            }
+        }
+    }
+    Ok(kept)
+}
+
+/// Bytes of scratch [`probability_map`] needs for a `width` x `height` frame.
+pub fn map_scratch_len(width: usize, _height: usize) -> usize {
+    2 * bytes_for::<u32>(width + 1)
+}
+
+/// Coverage sums of row `y`: `row[x]` = Σ scores of `boxes` covering (x, y), via a difference
+/// array over `row` (`width + 1` entries; the last is scratch).
+fn coverage_row(boxes: &[ScoredBox], y: u32, row: &mut [u32]) {
+    row.fill(0);
+    let width = row.len().saturating_sub(1) as u64;
+    for b in boxes {
+        if y < b.y || u64::from(y) >= b.rect().bottom() || b.w == 0 {
+            continue;
+        }
+        let x0 = u64::from(b.x).min(width) as usize;
+        let x1 = b.rect().right().min(width) as usize;
+        let s = u32::from(b.score);
+        if let Some(v) = row.get_mut(x0) {
+            *v = v.wrapping_add(s);
+        }
+        if let Some(v) = row.get_mut(x1) {
+            *v = v.wrapping_sub(s);
+        }
+    }
+    let mut run = 0u32;
+    for v in row.iter_mut() {
+        run = run.wrapping_add(*v);
+        *v = run;
+    }
+}
+
+/// The probability map of `ranked` (as returned by [`rank`]) into `out` (`width · height`,
+/// row-major, u16 Q0.16), with the optional `background` (u16 Q0.16, same size); see the module
+/// doc for the formula.
+pub fn probability_map(
+    config: &ProbConfig,
+    ranked: &[ScoredBox],
+    background: Option<ImageView<'_, u16>>,
+    width: usize,
+    height: usize,
+    scratch: &mut [u8],
+    out: &mut [u16],
+) -> Result<(), Error> {
+    if width == 0 || height == 0 || height > u32::MAX as usize {
+        return Err(Error::EmptyImage);
+    }
+    let px = width.checked_mul(height).ok_or(Error::EmptyImage)?;
+    if out.len() < px {
+        return Err(Error::BufferTooSmall {
+            needed: px,
+            got: out.len(),
+        });
+    }
+    if let Some(bg) = background {
+        if (bg.width(), bg.height()) != (width, height) {
+            return Err(Error::SizeMismatch {
+                expected: (width, height),
+                got: (bg.width(), bg.height()),
+            });
+        }
+    }
+    // Sums stay below 2^32: at most 65535 boxes of at most 65535 each.
+    if ranked.len() > 65535 || config.background_ceiling == 0 {
+        return Err(Error::ParameterOutOfRange);
+    }
+    let mut arena = Arena::new(scratch);
+    let top_row: &mut [u32] = arena.take(width + 1)?;
+    let low_row: &mut [u32] = arena.take(width + 1)?;
+    let (top, low) = ranked.split_at(ranked.len().div_ceil(2));
+
+    // Pass 1: the maxima.
+    let (mut top_max, mut low_max) = (0u32, 0u32);
+    for y in 0..height as u32 {
+        coverage_row(top, y, top_row);
+        coverage_row(low, y, low_row);
+        top_max = top_max.max(top_row.iter().take(width).copied().max().unwrap_or(0));
+        low_max = low_max.max(low_row.iter().take(width).copied().max().unwrap_or(0));
+    }
+
+    // Pass 2: the values.
+    let f = u64::from(config.background_ceiling);
+    let span = 65535 - f;
+    for y in 0..height {
+        coverage_row(top, y as u32, top_row);
+        coverage_row(low, y as u32, low_row);
+        let bg_row = background.and_then(|b| b.row(y));
+        let Some(out_row) = out.get_mut(y * width..(y + 1) * width) else {
+            continue;
+        };
+        for (x, o) in out_row.iter_mut().enumerate() {
+            let t = u64::from(top_row.get(x).copied().unwrap_or(0));
+            *o = if t > 0 {
+                // t ≤ top_max, so the value is in [F, 65535].
+                (f + (span * t + u64::from(top_max) / 2) / u64::from(top_max)) as u16
+            } else {
+                let l = u64::from(low_row.get(x).copied().unwrap_or(0));
+                // b in Q0.32 as a fraction of 2^32 (mean of two Q0.32 terms, or the one term).
+                let from_boxes = if low_max > 0 {
+                    (l << 32) / u64::from(low_max)
+                } else {
+                    0
+                };
+                let b = match bg_row.and_then(|r| r.get(x)) {
+                    Some(&e) => (from_boxes + ((u64::from(e) << 32) / 65535)) / 2,
+                    None => from_boxes,
+                };
+                // b ≤ 2^32, so (F − 1) · b / 2^32 ≤ F − 1 (floor).
+                (((f - 1) * b) >> 32) as u16
+            };
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::{string::String, vec, vec::Vec};
+
+
+    fn p(x: u32, y: u32, w: u32, h: u32) -> Proposal {
+        Proposal {
+            x,
+            y,
+            w,
+            h,
+            score: 0,
+        }
+    }
+
+    fn run_rank(config: &ProbConfig, boxes: &[Proposal], scores: &[u16]) -> Vec<ScoredBox> {
+        let mut scratch = vec![0u8; rank_scratch_len(boxes.len())];
+        let mut out = vec![ScoredBox::default(); boxes.len()];
+        let n = rank(config, boxes, scores, &mut scratch, &mut out).unwrap();
+        out.truncate(n);
+        out
+    }
+
+    #[test]
+    fn rank_filters_sorts_and_suppresses() {
+        let c = ProbConfig::default();
+        let boxes = [
+            p(0, 0, 10, 10),  // 0: 0.5
+            p(1, 0, 10, 10),  // 1: 0.9, IoU with 0 = 90/110 > 0.7
+            p(20, 0, 10, 10), // 2: 0.25 exactly: dropped (not above)
+            p(40, 0, 10, 10), // 3: 0.5, ties with 0: 0 first
+            p(3, 0, 10, 10),  // 4: 0.6, IoU with 1 = 80/120 < 0.7: kept
+            p(0, 0, 10, 10),  // 5: 0.3, same as 0
+        ];
+        let s = [32768, 58982, 16384, 32768, 39322, 19661];
+        let r = run_rank(&c, &boxes, &s);
+        let got: Vec<(u32, u16)> = r.iter().map(|b| (b.x, b.score)).collect();
+        // 1 (0.9), 4 (0.6), 0 (0.5: IoU with 1 = 0.818 -> suppressed), 3 (0.5), 5 suppressed.
+        assert_eq!(got, vec![(1, 58982), (3, 39322), (40, 32768)]);
+        // IoU exactly 0.7 suppresses: 10x10 vs 10x7 inside it.
+        let r = run_rank(&c, &[p(0, 0, 10, 10), p(0, 0, 10, 7)], &[40000, 30000]);
+        assert_eq!(r.len(), 1);
+        let r = run_rank(&c, &[p(0, 0, 10, 10), p(0, 0, 10, 8)], &[30000, 40000]);
+        assert_eq!(r.len(), 1, "0.8 suppresses");
+        let r = run_rank(&c, &[p(0, 0, 10, 10), p(0, 0, 10, 6)], &[30000, 40000]);
+        assert_eq!(r.len(), 2, "0.6 does not");
+        // max_kept caps.
+        let c2 = ProbConfig {
+            max_kept: 2,
+            ..c
+        };
+        let many: Vec<Proposal> = (0..5).map(|i| p(20 * i, 0, 10, 10)).collect();
+        let r = run_rank(&c2, &many, &[20000, 30000, 40000, 50000, 60000]);
+        assert_eq!(r.iter().map(|b| b.x).collect::<Vec<_>>(), vec![80, 60]);
+    }
+
+    #[test]
+    fn rank_rejects_bad_sizes() {
+        let c = ProbConfig::default();
+        let mut scratch = vec![0u8; rank_scratch_len(2)];
+        let mut out = [ScoredBox::default(); 1];
+        let b = [p(0, 0, 1, 1); 2];
+        assert!(rank(&c, &b, &[1], &mut scratch, &mut out).is_err());
+        assert!(matches!(
+            rank(&c, &b, &[1, 2], &mut scratch, &mut out),
+            Err(Error::BufferTooSmall { .. })
+        ));
+        let mut out = [ScoredBox::default(); 2];
+        assert!(rank(&c, &b, &[1, 2], &mut [], &mut out).is_err());
+    }
+
+    fn sb(x: u32, y: u32, w: u32, h: u32, score: u16) -> ScoredBox {
+        ScoredBox {
+            x,
+            y,
+            w,
+            h,
+            score,
+            reserved: 0,
+        }
+    }
+
+    /// Renders a map as ASCII: '#' at 65535, '+' in-box below it, '-' non-zero background, '.' 0.
+    fn art(map: &[u16], w: usize, f: u16) -> Vec<String> {
+        map.chunks(w)
+            .map(|r| {
+                r.iter()
+                    .map(|&v| match v {
+                        65535 => '#',
+                        v if v >= f => '+',
+                        0 => '.',
+                        _ => '-',
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn two_boxes_as_ascii_art() {
+        let c = ProbConfig::default();
+        let (w, h) = (8, 5);
+        // Two top-half boxes overlapping in two columns (ranked has 4 entries: top half = 2).
+        let ranked = [
+            sb(1, 1, 4, 3, 40000),
+            sb(3, 0, 4, 2, 30000),
+            sb(0, 4, 8, 1, 20000), // lower half: background only
+            sb(7, 2, 1, 3, 20000),
+        ];
+        let mut scratch = vec![0u8; map_scratch_len(w, h)];
+        let mut out = vec![0u16; w * h];
+        probability_map(&c, &ranked, None, w, h, &mut scratch, &mut out).unwrap();
+        assert_eq!(
+            art(&out, w, c.background_ceiling),
+            [
+                "...++++.", //
+                ".++##++.", //
+                ".++++..-", //
+                ".++++..-", //
+                "--------",
+            ]
+        );
+        // Exact values: F + round(61439 · 30000 / 70000) = 4096 + 26331; the lower half over
+        // its maximum: row 4 has 20000 of 40000 -> 4095 / 2 (floor), the corner 40000 -> 4095.
+        assert_eq!(out[3], 30427);
+        assert_eq!(out[w + 3], 65535);
+        assert_eq!(out[w + 1], 4096 + 35108);
+        assert_eq!(out[4 * w], 2047);
+        assert_eq!(out[4 * w + 7], 4095);
+        // A background image: mean of the two terms.
+        let bg = vec![65535u16; w * h];
+        let view = ImageView::new(&bg, w, h).unwrap();
+        probability_map(&c, &ranked, Some(view), w, h, &mut scratch, &mut out).unwrap();
+        assert_eq!(out[4 * w + 7], 4095, "both terms 1");
+        assert_eq!(out[0], 2047, "no box, edge 1");
+        assert_eq!(out[w + 3], 65535, "in-box values ignore the background");
+        let small = vec![0u16; w];
+        let bad = ImageView::new(&small, w, 1).unwrap();
+        assert!(probability_map(&c, &ranked, Some(bad), w, h, &mut scratch, &mut out).is_err());
+        assert!(probability_map(&c, &ranked, None, w, h, &mut [], &mut out).is_err());
+        assert!(probability_map(&c, &ranked, None, w, h + 1, &mut scratch, &mut out).is_err());
+    }
+}

@@ -260,11 +260,7 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
     } else {
         div_round(u64::from(delta) << 16, u64::from(max)) as u32
     };
-    let s_bin = if max == 0 {
-        0
-    } else {
-        ((16 * delta) / max).min(15) as u8
-    };
+    let s_bin = (16 * delta).checked_div(max).map_or(0, |b| b.min(15) as u8);
     let v = div_round(u64::from(max) << 16, 255) as u32;
     let v_bin = ((16 * max) / 255).min(15) as u8;
     Hsv {
