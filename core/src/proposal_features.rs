@@ -203,7 +203,7 @@ pub fn ring_rect(r: Rect, width: usize, height: usize) -> Rect {
 /// Integer HSV of one pixel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Hsv {
-    /// Hue as a fraction of the full circle, Q0.16 (rounded; 65536 wraps to 0).
+    /// Hue as a fraction of the full circle, Q0.16 (rounded, saturating at 65535).
     pub h: u32,
     /// Saturation, Q0.16 in [0, 65536] (rounded).
     pub s: u32,
@@ -254,7 +254,8 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
             }
         }
     }
-    let h = (div_round(u64::from(num) << 16, u64::from(den)) & 0xFFFF) as u32;
+    // Saturate rather than wrap: a hue just below 360° stays near 1, as in the float.
+    let h = div_round(u64::from(num) << 16, u64::from(den)).min(65535) as u32;
     let s = if max == 0 {
         0
     } else {
