@@ -192,4 +192,4 @@ pub fn predict(forest: &TrainedForest, f: &[f64; PROPOSAL_FEATURES]) -> f64 {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
