@@ -279,7 +279,6 @@ mod tests {
     use super::*;
     use std::{string::String, vec, vec::Vec};
 
-
     fn p(x: u32, y: u32, w: u32, h: u32) -> Proposal {
         Proposal {
             x,
@@ -322,10 +321,7 @@ mod tests {
         let r = run_rank(&c, &[p(0, 0, 10, 10), p(0, 0, 10, 6)], &[30000, 40000]);
         assert_eq!(r.len(), 2, "0.6 does not");
         // max_kept caps.
-        let c2 = ProbConfig {
-            max_kept: 2,
-            ..c
-        };
+        let c2 = ProbConfig { max_kept: 2, ..c };
         let many: Vec<Proposal> = (0..5).map(|i| p(20 * i, 0, 10, 10)).collect();
         let r = run_rank(&c2, &many, &[20000, 30000, 40000, 50000, 60000]);
         assert_eq!(r.iter().map(|b| b.x).collect::<Vec<_>>(), vec![80, 60]);

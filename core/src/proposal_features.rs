@@ -248,8 +248,7 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
     let mut h_bin = 0u8;
     for (i, pair) in H_BIN_EDGES.windows(2).enumerate() {
         if let [lo, hi] = *pair {
-            if deg360 >= u64::from(lo) * u64::from(den) && deg360 < u64::from(hi) * u64::from(den)
-            {
+            if deg360 >= u64::from(lo) * u64::from(den) && deg360 < u64::from(hi) * u64::from(den) {
                 h_bin = (i % HSV_BINS) as u8;
             }
         }
@@ -516,10 +515,22 @@ mod tests {
         let edges: Vec<u16> = art
             .iter()
             .flat_map(|r| r.bytes())
-            .map(|c| if c == b'.' { 0 } else { u16::from(c - b'0') * 4096 })
+            .map(|c| {
+                if c == b'.' {
+                    0
+                } else {
+                    u16::from(c - b'0') * 4096
+                }
+            })
             .collect();
         let rgb: Vec<[u8; 3]> = (0..w * h)
-            .map(|i| if i % w < 4 { [100, 100, 100] } else { [255, 0, 0] })
+            .map(|i| {
+                if i % w < 4 {
+                    [100, 100, 100]
+                } else {
+                    [255, 0, 0]
+                }
+            })
             .collect();
         // The left 4x4 half: nonzero 4096, 8192 x3; score 1.5.
         let f = run(&rgb, &edges, w, h, &[prop(0, 0, 4, 4, 3 << 15)]);
@@ -557,7 +568,11 @@ mod tests {
         assert_eq!(f[14], 0);
         // S: 16 zeros, 16 ones; sample std = sqrt(32/(4·31)·... ) computed in f64.
         let s_std = ((16.0 * 0.25 * 2.0) / 31.0f64).sqrt();
-        assert!((f[15] as f64 / 65536.0 - s_std).abs() < 2.0 / 65536.0, "{}", f[15]);
+        assert!(
+            (f[15] as f64 / 65536.0 - s_std).abs() < 2.0 / 65536.0,
+            "{}",
+            f[15]
+        );
     }
 
     #[test]
@@ -566,7 +581,10 @@ mod tests {
         let edges = [300u16, 9000, 300, 9000];
         let rgb = vec![[0u8; 3]; 4];
         let f = run(&rgb, &edges, w, h, &[prop(0, 0, 4, 1, 0)])[0];
-        assert_eq!(f[1], 384, "level 1 (300 >> 8) ties with level 35: smaller wins");
+        assert_eq!(
+            f[1], 384,
+            "level 1 (300 >> 8) ties with level 35: smaller wins"
+        );
         assert_eq!(f[2], 32768);
         assert_eq!(f[0], 9000);
     }
@@ -634,11 +652,12 @@ mod tests {
         )
         .unwrap();
         let mut out = [[0; PROPOSAL_FEATURES]; 2];
-        for b in [prop(1, 0, 4, 1, 0), prop(0, 0, 0, 1, 0), prop(u32::MAX, 0, 2, 2, 0)] {
-            assert_eq!(
-                features(&maps, &[b], &mut out),
-                Err(Error::RectOutOfBounds)
-            );
+        for b in [
+            prop(1, 0, 4, 1, 0),
+            prop(0, 0, 0, 1, 0),
+            prop(u32::MAX, 0, 2, 2, 0),
+        ] {
+            assert_eq!(features(&maps, &[b], &mut out), Err(Error::RectOutOfBounds));
         }
         assert!(matches!(
             features(&maps, &[prop(0, 0, 1, 1, 0); 3], &mut out),

@@ -16,7 +16,14 @@ fn section() -> Vec<u8> {
         .map(|_| std::array::from_fn(|_| rng.below(65536) as i32))
         .collect();
     let y: Vec<f64> = x.iter().map(|v| f64::from(v[2]) / 65536.0).collect();
-    encode(&train(&x, &y, &ForestParams { trees: 3, ..ForestParams::default() }))
+    encode(&train(
+        &x,
+        &y,
+        &ForestParams {
+            trees: 3,
+            ..ForestParams::default()
+        },
+    ))
 }
 
 fn exercise(bytes: &[u8], f: &[i32; PROPOSAL_FEATURES]) -> bool {
@@ -34,7 +41,10 @@ fn trained_section_parses_and_every_truncation_is_rejected() {
     let s = section();
     assert!(RegressionForest::parse(&s).is_ok());
     for n in 0..s.len() {
-        assert!(RegressionForest::parse(&s[..n]).is_err(), "truncated to {n}");
+        assert!(
+            RegressionForest::parse(&s[..n]).is_err(),
+            "truncated to {n}"
+        );
     }
     let mut longer = s.clone();
     longer.extend_from_slice(&[0; 12]);

@@ -158,9 +158,16 @@ mod tests {
             eprintln!("prob map (background image: {bg}): max {max:.3e} mean {mean:.3e}");
             // Bound 2 LSB: in-box values are rounded (0.5 LSB); background values are floored
             // and carry the core's one-LSB margin below the ceiling (b · 1 LSB).
-            assert!(max <= 2.0 / 65535.0 && mean <= 1e-5, "max {max} mean {mean}");
+            assert!(
+                max <= 2.0 / 65535.0 && mean <= 1e-5,
+                "max {max} mean {mean}"
+            );
             // Bands: every in-box value above every background value.
-            let inside = map.iter().zip(&fm).filter(|p| *p.1 > p_ceiling()).map(|p| *p.0);
+            let inside = map
+                .iter()
+                .zip(&fm)
+                .filter(|p| *p.1 > p_ceiling())
+                .map(|p| *p.0);
             let min_in = inside.min().unwrap();
             let max_out = map
                 .iter()

@@ -9,7 +9,7 @@
 
 use crate::train::regressor::TrainedForest;
 use tod_core::proposal_features::{
-    central_rect, ring_rect, sample_stride, H_BIN_EDGES, HSV_BINS, PROPOSAL_FEATURES,
+    central_rect, ring_rect, sample_stride, HSV_BINS, H_BIN_EDGES, PROPOSAL_FEATURES,
 };
 use tod_core::proposals::Proposal;
 use tod_core::Rect;

@@ -12,8 +12,8 @@
 //!   is the same for any thread count.
 //! - [`encode`] writes the forest as the `RFRG` section `docs/model-format.md` specifies.
 
-use crate::dataset::layout::{LABEL_FIRST_OBSTACLE, LABEL_FREE};
 use crate::dataset::laf::GroundTruth;
+use crate::dataset::layout::{LABEL_FIRST_OBSTACLE, LABEL_FREE};
 use crate::rng::Rng;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -106,10 +106,7 @@ pub fn box_iou_with_instances(b: Rect, instance_ids: &[u16], width: usize) -> f6
 /// True when the centre pixel of `b` is labelled free space (`labels` row-major, `width` per
 /// row): the "on road" test of the negatives.
 pub fn centre_on_road(labels: &[u8], width: usize, b: Rect) -> bool {
-    let (cx, cy) = (
-        (b.x + b.w / 2) as usize,
-        (b.y + b.h / 2) as usize,
-    );
+    let (cx, cy) = ((b.x + b.w / 2) as usize, (b.y + b.h / 2) as usize);
     cx < width && labels.get(cy * width + cx) == Some(&LABEL_FREE)
 }
 

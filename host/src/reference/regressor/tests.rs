@@ -23,7 +23,11 @@ pub(crate) fn frame(w: usize, h: usize, seed: u64) -> (Vec<[u8; 3]>, Vec<u16>) {
     for _ in 0..12 {
         let (x0, y0) = (rng.below(w as u64) as usize, rng.below(h as u64) as usize);
         let (rw, rh) = (1 + rng.below(40) as usize, 1 + rng.below(30) as usize);
-        let c = [rng.below(256) as u8, rng.below(256) as u8, rng.below(256) as u8];
+        let c = [
+            rng.below(256) as u8,
+            rng.below(256) as u8,
+            rng.below(256) as u8,
+        ];
         for y in y0..(y0 + rh).min(h) {
             for x in x0..(x0 + rw).min(w) {
                 rgb[y * w + x] = c;
@@ -85,26 +89,26 @@ fn fixed(rgb: &[[u8; 3]], edges: &[u16], w: usize, h: usize, b: &[Proposal]) -> 
 /// 192x128 synthetic frame with 600 boxes: exact for max, mode, objectness; ≤ 0.5 LSB
 /// (7.63e-6) for the ratios; std and contrast max 1.75e-5 / 1.53e-5, mean ≤ 8.8e-6.
 const BOUNDS: [(f64, f64); PROPOSAL_FEATURES] = [
-    (1e-9, 1e-9),       // max edge: exact
-    (1e-9, 1e-9),       // mode: exact
-    (7.7e-6, 4e-6),       // fraction: rounding (≤ 0.5 LSB)
-    (7.7e-6, 4e-6),       // central mean
-    (7.7e-6, 4e-6),       // central count
-    (7.7e-6, 4e-6),       // mean
-    (7.7e-6, 4e-6),       // count
-    (7.7e-6, 4e-6),       // area
-    (7.7e-6, 4e-6),       // aspect
-    (1e-9, 1e-9),       // objectness: copied
-    (7.7e-6, 4e-6),       // centre x
-    (7.7e-6, 4e-6),       // centre y
-    (7.7e-6, 4e-6),       // w / W
-    (7.7e-6, 4e-6),       // h / H
-    (2e-5, 1e-5),       // std H
-    (2e-5, 1e-5),       // std S
-    (2e-5, 1e-5),       // std V
-    (2e-5, 1e-5),       // contrast H
-    (2e-5, 1e-5),       // contrast S
-    (2e-5, 1e-5),       // contrast V
+    (1e-9, 1e-9),   // max edge: exact
+    (1e-9, 1e-9),   // mode: exact
+    (7.7e-6, 4e-6), // fraction: rounding (≤ 0.5 LSB)
+    (7.7e-6, 4e-6), // central mean
+    (7.7e-6, 4e-6), // central count
+    (7.7e-6, 4e-6), // mean
+    (7.7e-6, 4e-6), // count
+    (7.7e-6, 4e-6), // area
+    (7.7e-6, 4e-6), // aspect
+    (1e-9, 1e-9),   // objectness: copied
+    (7.7e-6, 4e-6), // centre x
+    (7.7e-6, 4e-6), // centre y
+    (7.7e-6, 4e-6), // w / W
+    (7.7e-6, 4e-6), // h / H
+    (2e-5, 1e-5),   // std H
+    (2e-5, 1e-5),   // std S
+    (2e-5, 1e-5),   // std V
+    (2e-5, 1e-5),   // contrast H
+    (2e-5, 1e-5),   // contrast S
+    (2e-5, 1e-5),   // contrast V
 ];
 
 #[test]
@@ -153,7 +157,10 @@ fn hsv_matches_float_on_all_hues() {
             }
         }
     }
-    eprintln!("HSV max error {worst:?}, bin differences {bin_diffs} of {}", 52 * 52 * 52);
+    eprintln!(
+        "HSV max error {worst:?}, bin differences {bin_diffs} of {}",
+        52 * 52 * 52
+    );
     assert!(worst.iter().all(|&e| e <= 1.6e-5), "{worst:?}");
     assert_eq!(bin_diffs, 0);
 }
@@ -173,7 +180,14 @@ fn scores_match_float() {
             i as f64 / u as f64
         })
         .collect();
-    let forest = train(&fx, &y, &ForestParams { trees: 20, ..ForestParams::default() });
+    let forest = train(
+        &fx,
+        &y,
+        &ForestParams {
+            trees: 20,
+            ..ForestParams::default()
+        },
+    );
     let bytes = crate::train::regressor::encode(&forest);
     let core = RegressionForest::parse(&bytes).unwrap();
     let ef: Vec<f64> = edges.iter().map(|&e| f64::from(e) / 65536.0).collect();
@@ -188,7 +202,10 @@ fn scores_match_float() {
     let max = errs.iter().copied().fold(0.0, f64::max);
     let mean = errs.iter().sum::<f64>() / errs.len() as f64;
     let over = errs.iter().filter(|&&e| e > 1e-4).count();
-    eprintln!("score error: max {max:.3e} mean {mean:.3e}, {over} of {} over 1e-4", errs.len());
+    eprintln!(
+        "score error: max {max:.3e} mean {mean:.3e}, {over} of {} over 1e-4",
+        errs.len()
+    );
     // Measured: max 1.40e-2, mean 9.8e-5, 20 of 800 boxes over 1e-4 (a feature within an LSB of
     // a threshold takes the other branch in one tree).
     assert!(max <= 0.02 && mean <= 2e-4, "max {max}, mean {mean}");

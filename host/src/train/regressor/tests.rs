@@ -70,8 +70,14 @@ fn synthetic(n: usize, seed: u64) -> (Vec<[i32; PROPOSAL_FEATURES]>, Vec<f64>) {
     let mut ys = Vec::new();
     for _ in 0..n {
         let x: [i32; PROPOSAL_FEATURES] = std::array::from_fn(|_| rng.below(65536) as i32);
-        let (a, b, c) = (x[3] as f64 / 65536.0, x[7] as f64 / 65536.0, x[12] as f64 / 65536.0);
-        let y = 0.4 * f64::from(u8::from(a > 0.5)) + 0.4 * b + 0.2 * f64::from(u8::from(c > 0.3 && a < 0.5))
+        let (a, b, c) = (
+            x[3] as f64 / 65536.0,
+            x[7] as f64 / 65536.0,
+            x[12] as f64 / 65536.0,
+        );
+        let y = 0.4 * f64::from(u8::from(a > 0.5))
+            + 0.4 * b
+            + 0.2 * f64::from(u8::from(c > 0.3 && a < 0.5))
             + 0.02 * rng.normal();
         xs.push(x);
         ys.push(y.clamp(0.0, 1.0));
@@ -91,7 +97,12 @@ fn forest_learns_a_synthetic_target() {
     let (x, y) = synthetic(3000, 5);
     let (tx, ty) = synthetic(1000, 6);
     let f = train(&x, &y, &small_params());
-    let mae = tx.iter().zip(&ty).map(|(x, y)| (f.predict(x) - y).abs()).sum::<f64>() / ty.len() as f64;
+    let mae = tx
+        .iter()
+        .zip(&ty)
+        .map(|(x, y)| (f.predict(x) - y).abs())
+        .sum::<f64>()
+        / ty.len() as f64;
     let mean = ty.iter().sum::<f64>() / ty.len() as f64;
     let base = ty.iter().map(|y| (y - mean).abs()).sum::<f64>() / ty.len() as f64;
     eprintln!("held-out MAE {mae:.4} (predicting the mean: {base:.4})");
@@ -112,9 +123,20 @@ fn forest_learns_a_synthetic_target() {
 #[test]
 fn forest_is_the_same_for_one_and_two_threads() {
     let (x, y) = synthetic(800, 9);
-    let p = ForestParams { trees: 6, ..ForestParams::default() };
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| train(&x, &y, &p));
-    let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap().install(|| train(&x, &y, &p));
+    let p = ForestParams {
+        trees: 6,
+        ..ForestParams::default()
+    };
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| train(&x, &y, &p));
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap()
+        .install(|| train(&x, &y, &p));
     assert_eq!(encode(&one), encode(&two));
     assert_eq!(one, two);
     // Structure: children after their node, thresholds split the integer domain.
@@ -132,7 +154,10 @@ fn forest_is_the_same_for_one_and_two_threads() {
 fn leaves_hold_at_least_min_leaf_bootstrap_samples() {
     // A tree on 40 distinct samples with min_leaf 5 can have at most 8 leaves.
     let (x, y) = synthetic(40, 2);
-    let p = ForestParams { trees: 3, ..ForestParams::default() };
+    let p = ForestParams {
+        trees: 3,
+        ..ForestParams::default()
+    };
     let f = train(&x, &y, &p);
     for t in &f.trees {
         let leaves = t.iter().filter(|n| matches!(n, Node::Leaf(_))).count();
