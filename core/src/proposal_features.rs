@@ -245,14 +245,12 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
     let den = (6 * delta).max(1);
     // H in degrees is 360·num/den; bin i when edge[i] ≤ H < edge[i + 1], exactly.
     let deg360 = u64::from(num) * 360;
-    let mut h_bin = 0u8;
-    for (i, pair) in H_BIN_EDGES.windows(2).enumerate() {
-        if let [lo, hi] = *pair {
-            if deg360 >= u64::from(lo) * u64::from(den) && deg360 < u64::from(hi) * u64::from(den) {
-                h_bin = (i % HSV_BINS) as u8;
-            }
-        }
-    }
+    // The first interval whose upper edge lies above H (the edges increase, H ≥ 0 = edge 0).
+    let h_bin = H_BIN_EDGES
+        .iter()
+        .skip(1)
+        .position(|&hi| deg360 < u64::from(hi) * u64::from(den))
+        .map_or(0, |i| (i % HSV_BINS) as u8);
     // Saturate rather than wrap: a hue just below 360° stays near 1, as in the float.
     let h = div_round(u64::from(num) << 16, u64::from(den)).min(65535) as u32;
     let s = if max == 0 {

@@ -210,3 +210,40 @@ fn scores_match_float() {
     // a threshold takes the other branch in one tree).
     assert!(max <= 0.02 && mean <= 2e-4, "max {max}, mean {mean}");
 }
+
+/// Time and scratch of the fixed-point stages on a 2048x1024 frame with 5000 boxes (ignored:
+/// prints figures, asserts nothing about time). `cargo test --release -p tod-host --lib --
+/// full_frame_cost --ignored --nocapture`.
+#[test]
+#[ignore]
+fn full_frame_cost() {
+    use std::time::Instant;
+    use tod_core::prob_map as pm;
+    let (w, h) = (2048, 1024);
+    let (rgb, edges) = frame(w, h, 41);
+    let b = boxes(w, h, 5000, 42);
+    let t = Instant::now();
+    let fx = fixed(&rgb, &edges, w, h, &b);
+    let t_feat = t.elapsed();
+    let mut rng = Rng::new(43);
+    let scores: Vec<u16> = (0..b.len()).map(|_| rng.below(65536) as u16).collect();
+    let c = pm::ProbConfig::default();
+    let t = Instant::now();
+    let mut scratch = vec![0u8; pm::rank_scratch_len(b.len())];
+    let mut out = vec![pm::ScoredBox::default(); 1000];
+    let n = pm::rank(&c, &b, &scores, &mut scratch, &mut out).unwrap();
+    let t_rank = t.elapsed();
+    let t = Instant::now();
+    let mut ms = vec![0u8; pm::map_scratch_len(w, h)];
+    let mut map = vec![0u16; w * h];
+    pm::probability_map(&c, &out[..n], None, w, h, &mut ms, &mut map).unwrap();
+    let t_map = t.elapsed();
+    eprintln!(
+        "features: {} boxes in {t_feat:?} (scratch {} bytes); rank: {n} kept in {t_rank:?} \
+         (scratch {} bytes); map in {t_map:?} (scratch {} bytes)",
+        fx.len(),
+        pf::scratch_len(w, h),
+        pm::rank_scratch_len(b.len()),
+        pm::map_scratch_len(w, h)
+    );
+}
