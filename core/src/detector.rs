@@ -1,1 +1,699 @@
-//! The whole per-frame chain of stages.
+//! The whole per-frame chain (spec §0): layers, edges, fusion, superpixels, atomic edges,
+//! occlusion edges, proposals, proposal features, regressor, ranking and the probability map.
+//!
+//! [`detect`] only chains the public stage functions of the other modules; every
+//! intermediate result is shown to an observer ([`Stage`]) before its memory is reused, which
+//! is how the host collects training data, the golden vectors hash every stage, and tests
+//! look inside. All memory is the caller's: [`scratch_len`] bytes of scratch and the outputs.
+//!
+//! Order: with [`FusionMode::FarToNear`] (the paper) the layers run far to near, each right
+//! after its edges were added to the running fusion sum; with [`FusionMode::FullCrop`] (the
+//! release) every layer's edges are summed first and each layer then reads its crop of the
+//! full sum. Layer stages run in the layer's working coordinates; proposals come out in frame
+//! coordinates and are pooled over the layers (B^f); the frame-level occlusion edge map that
+//! the proposal features read is the pixel-wise maximum of the layers' maps.
+
+use crate::arena::{bytes_for, Arena};
+use crate::atomic_edges::{self, AtomicEdge};
+use crate::bundle::Bundle;
+use crate::config::{FusionMode, PipelineConfig};
+use crate::edge_forest::detect::{self as edges, resize, resize_rgb, EdgeConfig};
+use crate::edge_forest::model::EdgeForestModel;
+use crate::edge_forest::orient;
+use crate::error::ModelError;
+use crate::layers::LayerFrame;
+use crate::occlusion::{self, OcclusionModel};
+use crate::prob_map::{self, ProbConfig, ScoredBox};
+use crate::proposal_features::{self, PROPOSAL_FEATURES};
+use crate::proposals::edge_boxes::{self, EdgeBoxConfig};
+use crate::proposals::prior::SizePrior;
+use crate::proposals::{Proposal, ProposalCount};
+use crate::regressor::{self, RegressionForest};
+use crate::superpixels::{self, SuperpixelConfig};
+use crate::{fusion, Error, ImageView, Rect};
+
+/// The models of a bundle. The occlusion classifier and the regressor are optional so that
+/// the trainer can run the chain before they exist; [`detect`] stops where a model is missing.
+#[derive(Clone, Copy, Debug)]
+pub struct Models<'a> {
+    /// Frame size, camera, layers.
+    pub config: PipelineConfig,
+    /// The structured edge forest.
+    pub edges: EdgeForestModel<'a>,
+    /// The pseudo-distance size prior of the proposals.
+    pub prior: SizePrior<'a>,
+    /// The occlusion-edge classifier.
+    pub occlusion: Option<OcclusionModel<'a>>,
+    /// The proposal regressor.
+    pub regressor: Option<RegressionForest<'a>>,
+}
+
+impl<'a> Models<'a> {
+    /// Every model of a complete bundle; a missing section is an error.
+    pub fn from_bundle(bytes: &'a [u8]) -> Result<Self, ModelError> {
+        let m = Self::partial(bytes)?;
+        if m.occlusion.is_none() && !m.config.plain_edges {
+            return Err(ModelError::MissingSection {
+                tag: occlusion::TAG,
+            });
+        }
+        if m.regressor.is_none() {
+            return Err(ModelError::MissingSection {
+                tag: regressor::TAG,
+            });
+        }
+        Ok(m)
+    }
+
+    /// The models of a bundle that may lack the occlusion classifier and the regressor (a
+    /// bundle in training).
+    pub fn partial(bytes: &'a [u8]) -> Result<Self, ModelError> {
+        let b = Bundle::parse(bytes)?;
+        let optional = |tag| match b.section(tag) {
+            Ok(_) => Ok(true),
+            Err(ModelError::MissingSection { .. }) => Ok(false),
+            Err(e) => Err(e),
+        };
+        Ok(Self {
+            config: PipelineConfig::from_bundle(&b)?,
+            edges: EdgeForestModel::from_bundle(&b)?,
+            prior: SizePrior::from_bundle(&b)?,
+            occlusion: if optional(occlusion::TAG)? {
+                Some(OcclusionModel::from_bundle(&b)?)
+            } else {
+                None
+            },
+            regressor: if optional(regressor::TAG)? {
+                Some(RegressionForest::from_bundle(&b)?)
+            } else {
+                None
+            },
+        })
+    }
+}
+
+/// Run-time settings and capacities; defaults follow the reference where it has one.
+#[derive(Clone, Copy, Debug)]
+pub struct DetectorConfig {
+    /// Edge detection per layer (unthinned: the superpixels want the soft map).
+    pub edges: EdgeConfig,
+    /// Superpixels per layer.
+    pub superpixels: SuperpixelConfig,
+    /// Edge-box search per layer.
+    pub edge_boxes: EdgeBoxConfig,
+    /// Ranking and the probability map.
+    pub prob: ProbConfig,
+    /// Most superpixels per layer.
+    pub max_regions: usize,
+    /// Most atomic edges per layer (more are counted in [`Report::atomic_edge_overflow`]).
+    pub max_atomic_edges: usize,
+    /// Most proposals kept per layer.
+    pub proposals_per_layer: usize,
+    /// Most proposals pooled over the layers (B^f).
+    pub max_proposals: usize,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        Self {
+            edges: EdgeConfig {
+                thin: false,
+                ..EdgeConfig::default()
+            },
+            superpixels: SuperpixelConfig::default(),
+            edge_boxes: EdgeBoxConfig::default(),
+            prob: ProbConfig::default(),
+            // The release asks for 1024 superpixels; 4x leaves room for the component split.
+            max_regions: 4096,
+            // About 3 atomic edges per region in a planar adjacency graph.
+            max_atomic_edges: 16384,
+            // The release's maxBoxes is 1e4 per call; 2000 per layer keep the regressor's
+            // work bounded and are more than the 1000 the evaluation ranks.
+            proposals_per_layer: 2000,
+            max_proposals: 6000,
+        }
+    }
+}
+
+/// What a frame produced and which capacities overflowed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Report {
+    /// Superpixels per layer.
+    pub regions: [usize; crate::layers::MAX_LAYERS],
+    /// Atomic edges per layer.
+    pub atomic_edges: [usize; crate::layers::MAX_LAYERS],
+    /// Atomic edges beyond [`DetectorConfig::max_atomic_edges`], summed over layers.
+    pub atomic_edge_overflow: usize,
+    /// Proposals beyond [`DetectorConfig::proposals_per_layer`], summed over layers.
+    pub layer_proposal_overflow: usize,
+    /// Proposals beyond [`DetectorConfig::max_proposals`].
+    pub proposal_overflow: usize,
+    /// Proposals scored (B^f, or the boxes given from outside).
+    pub proposals: usize,
+    /// Ranked boxes written to [`Output::boxes`].
+    pub detections: usize,
+    /// Ranked boxes that did not fit [`Output::boxes`].
+    pub detection_overflow: usize,
+}
+
+impl Report {
+    /// True when any capacity overflowed (results are still valid, but incomplete).
+    pub fn overflowed(&self) -> bool {
+        self.atomic_edge_overflow
+            + self.layer_proposal_overflow
+            + self.proposal_overflow
+            + self.detection_overflow
+            > 0
+    }
+}
+
+/// The caller's output buffers.
+#[derive(Debug)]
+pub struct Output<'o> {
+    /// Obstacle probability per frame pixel, **u16 Q0.16** (65535 = 1), `width · height`.
+    pub prob: &'o mut [u16],
+    /// Ranked detections, best first.
+    pub boxes: &'o mut [ScoredBox],
+}
+
+/// An intermediate result, shown to the observer of [`detect`].
+#[derive(Clone, Copy, Debug)]
+pub enum Stage<'s> {
+    /// A layer's working image (its crop of the frame, resampled).
+    LayerImage {
+        /// Layer index, 0 = nearest.
+        layer: usize,
+        /// Where it sits in the frame.
+        frame: LayerFrame,
+        /// The image.
+        rgb: ImageView<'s, [u8; 3]>,
+    },
+    /// A layer's own edge map E_k, **Q0.16**.
+    LayerEdges {
+        /// Layer index.
+        layer: usize,
+        /// The map.
+        edges: ImageView<'s, u16>,
+    },
+    /// A layer's fused edge map Ê_k, **Q0.16** normalised to its maximum.
+    Fused {
+        /// Layer index.
+        layer: usize,
+        /// The map.
+        edges: ImageView<'s, u16>,
+    },
+    /// A layer's superpixel labels.
+    Superpixels {
+        /// Layer index.
+        layer: usize,
+        /// Labels 0..regions.
+        labels: ImageView<'s, u16>,
+        /// Region count.
+        regions: usize,
+    },
+    /// A layer's atomic edges.
+    AtomicEdges {
+        /// Layer index.
+        layer: usize,
+        /// Per pixel 0 or 1 + the edge's index.
+        edge_id: ImageView<'s, u16>,
+        /// The edges.
+        table: &'s [AtomicEdge],
+    },
+    /// The occlusion features of a layer's atomic edges.
+    OcclusionFeatures {
+        /// Layer index.
+        layer: usize,
+        /// One vector per atomic edge.
+        features: &'s [[i32; occlusion::FEATURES]],
+    },
+    /// A layer's occlusion edge map O_k, **Q0.16**.
+    Occlusion {
+        /// Layer index.
+        layer: usize,
+        /// The map.
+        map: ImageView<'s, u16>,
+    },
+    /// A layer's proposals, frame coordinates, best first.
+    LayerProposals {
+        /// Layer index.
+        layer: usize,
+        /// The boxes.
+        boxes: &'s [Proposal],
+    },
+    /// The frame's occlusion edge map (maximum over layers), **Q0.16**.
+    FrameOcclusion {
+        /// The map.
+        map: ImageView<'s, u16>,
+    },
+    /// The pooled proposals and their features.
+    Features {
+        /// The boxes.
+        boxes: &'s [Proposal],
+        /// One vector per box.
+        features: &'s [[i32; PROPOSAL_FEATURES]],
+    },
+    /// The regressor's score per pooled proposal, **Q0.16**.
+    Scores {
+        /// One per box.
+        scores: &'s [u16],
+    },
+    /// The ranked detections.
+    Ranked {
+        /// Best first.
+        boxes: &'s [ScoredBox],
+    },
+    /// The probability map.
+    Probability {
+        /// **Q0.16**.
+        map: ImageView<'s, u16>,
+    },
+}
+
+/// Largest working size over the layers, in pixels.
+fn largest_layer(config: &PipelineConfig) -> (usize, usize, usize) {
+    let mut most = (1, 1, 1);
+    for l in config.layers() {
+        let (w, h) = l.working_size();
+        if w * h > most.2 {
+            most = (w, h, w * h);
+        }
+    }
+    most
+}
+
+/// Bytes of the region the stages share, one at a time.
+fn stage_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
+    let c = &models.config;
+    let mut most = proposal_features::scratch_len(c.width, c.height)
+        .max(prob_map::rank_scratch_len(cfg.max_proposals))
+        .max(prob_map::map_scratch_len(c.width, c.height));
+    for l in c.layers() {
+        let (w, h) = l.working_size();
+        let rect = fusion::scratch_elems(l);
+        most = most
+            .max(edges::detect_scratch_len(&cfg.edges, w, h))
+            .max(superpixels::scratch_len(&cfg.superpixels, w, h))
+            .max(atomic_edges::scratch_len(w, h, cfg.max_regions))
+            .max(occlusion::scratch_len(
+                w,
+                h,
+                cfg.max_regions,
+                cfg.max_atomic_edges,
+            ))
+            .max(orient::scratch_len(w, h))
+            .max(edge_boxes::scratch_len(
+                &cfg.edge_boxes,
+                w,
+                h,
+                cfg.proposals_per_layer,
+            ))
+            .max(bytes_for::<u16>(rect));
+    }
+    most
+}
+
+/// Scratch bytes [`detect`] needs for the bundle's frame size.
+pub fn scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
+    let c = &models.config;
+    let base = c.layers().first().map_or(0, |l| fusion::scratch_elems(l));
+    let (_, _, n) = largest_layer(c);
+    let e = cfg.max_atomic_edges;
+    bytes_for::<u16>(base)
+        + bytes_for::<u16>(c.width * c.height)
+        + bytes_for::<Proposal>(cfg.max_proposals)
+        + bytes_for::<Proposal>(cfg.proposals_per_layer)
+        + bytes_for::<[u8; 3]>(n)
+        + 6 * bytes_for::<u16>(n)
+        + bytes_for::<AtomicEdge>(e)
+        + bytes_for::<[i32; occlusion::FEATURES]>(e)
+        + bytes_for::<u16>(e)
+        + bytes_for::<[i32; PROPOSAL_FEATURES]>(cfg.max_proposals)
+        + bytes_for::<u16>(cfg.max_proposals)
+        + stage_len(models, cfg)
+}
+
+/// The working memory of one frame.
+struct Run<'m, 'a> {
+    models: &'m Models<'m>,
+    cfg: &'m DetectorConfig,
+    base: Rect,
+    /// Fusion sum over R_1, Q2.14.
+    acc: &'a mut [u16],
+    /// Frame occlusion map, Q0.16 (maximum over layers).
+    frame_occ: &'a mut [u16],
+    /// Pooled proposals B^f and how many are in use.
+    pool: &'a mut [Proposal],
+    pooled: usize,
+    rgb: &'a mut [[u8; 3]],
+    own: &'a mut [u16],
+    fused: &'a mut [u16],
+    labels: &'a mut [u16],
+    edge_id: &'a mut [u16],
+    occ: &'a mut [u16],
+    orient: &'a mut [u16],
+    table: &'a mut [AtomicEdge],
+    occ_features: &'a mut [[i32; occlusion::FEATURES]],
+    edge_scores: &'a mut [u16],
+    props: &'a mut [Proposal],
+    stage: &'a mut [u8],
+    report: Report,
+}
+
+/// A layer's crop of the frame at its working scale.
+fn working_image(
+    rgb: ImageView<'_, [u8; 3]>,
+    layer: &LayerFrame,
+    out: &mut [[u8; 3]],
+) -> Result<(), Error> {
+    let (ww, wh) = layer.working_size();
+    resize_rgb(rgb.crop(layer.rect)?, ww, wh, out)
+}
+
+impl Run<'_, '_> {
+    /// Working image and own edges of layer `k`, added to the fusion sum.
+    fn layer_edges(
+        &mut self,
+        rgb: ImageView<'_, [u8; 3]>,
+        k: usize,
+        observe: &mut dyn FnMut(&Stage<'_>),
+    ) -> Result<(), Error> {
+        let layer = self.models.config.layers()[k];
+        let (ww, wh) = layer.working_size();
+        let n = ww * wh;
+        working_image(rgb, &layer, self.rgb)?;
+        let img = ImageView::new(&self.rgb[..n], ww, wh)?;
+        observe(&Stage::LayerImage {
+            layer: k,
+            frame: layer,
+            rgb: img,
+        });
+        edges::detect(
+            &self.models.edges,
+            &self.cfg.edges,
+            img,
+            self.stage,
+            self.own,
+        )?;
+        let own = ImageView::new(&self.own[..n], ww, wh)?;
+        observe(&Stage::LayerEdges {
+            layer: k,
+            edges: own,
+        });
+        let tmp = Arena::new(&mut *self.stage).take::<u16>(fusion::scratch_elems(&layer))?;
+        fusion::accumulate(self.acc, self.base, &layer, own, tmp)
+    }
+
+    /// Everything after the fusion for layer `k`: superpixels, atomic edges, occlusion
+    /// features, and (with the classifier) the occlusion map and, when `search`, proposals.
+    fn layer_rest(
+        &mut self,
+        k: usize,
+        search: bool,
+        observe: &mut dyn FnMut(&Stage<'_>),
+    ) -> Result<(), Error> {
+        let layer = self.models.config.layers()[k];
+        let (ww, wh) = layer.working_size();
+        let n = ww * wh;
+        fusion::extract(self.acc, self.base, &layer, self.fused)?;
+        let fused = ImageView::new(&self.fused[..n], ww, wh)?;
+        observe(&Stage::Fused {
+            layer: k,
+            edges: fused,
+        });
+        if self.models.config.plain_edges {
+            self.occ[..n].copy_from_slice(&self.fused[..n]);
+            return self.search(k, search, observe);
+        }
+        let img = ImageView::new(&self.rgb[..n], ww, wh)?;
+        let regions = superpixels::segment(
+            &self.cfg.superpixels,
+            img,
+            fused,
+            self.stage,
+            &mut self.labels[..n],
+        )?;
+        if regions > self.cfg.max_regions {
+            return Err(Error::BufferTooSmall {
+                needed: regions,
+                got: self.cfg.max_regions,
+            });
+        }
+        self.report.regions[k] = regions;
+        let labels = ImageView::new(&self.labels[..n], ww, wh)?;
+        observe(&Stage::Superpixels {
+            layer: k,
+            labels,
+            regions,
+        });
+        let count = atomic_edges::extract(
+            labels,
+            regions,
+            fused,
+            self.stage,
+            &mut self.edge_id[..n],
+            self.table,
+        )?;
+        self.report.atomic_edges[k] = count.count;
+        self.report.atomic_edge_overflow += count.overflow;
+        let table = &self.table[..count.count];
+        let edge_id = ImageView::new(&self.edge_id[..n], ww, wh)?;
+        observe(&Stage::AtomicEdges {
+            layer: k,
+            edge_id,
+            table,
+        });
+        let feats = &mut self.occ_features[..count.count];
+        occlusion::features(
+            img, fused, labels, regions, edge_id, table, self.stage, feats,
+        )?;
+        observe(&Stage::OcclusionFeatures {
+            layer: k,
+            features: feats,
+        });
+        let Some(model) = self.models.occlusion.as_ref() else {
+            return Ok(());
+        };
+        let scores = &mut self.edge_scores[..count.count];
+        occlusion::score(model, feats, scores)?;
+        occlusion::occlusion_map(fused, edge_id, scores, &mut self.occ[..n])?;
+        // The release normalises the occlusion map by its maximum: the proposal thresholds
+        // are relative to the strongest occlusion edge of the layer.
+        normalise_max(&mut self.occ[..n]);
+        self.search(k, search, observe)
+    }
+
+    /// The layer's occlusion map (in `self.occ`) into the frame map, and its proposals.
+    fn search(
+        &mut self,
+        k: usize,
+        search: bool,
+        observe: &mut dyn FnMut(&Stage<'_>),
+    ) -> Result<(), Error> {
+        let layer = self.models.config.layers()[k];
+        let (ww, wh) = layer.working_size();
+        let n = ww * wh;
+        let occ = ImageView::new(&self.occ[..n], ww, wh)?;
+        observe(&Stage::Occlusion { layer: k, map: occ });
+        merge_occlusion(
+            self.frame_occ,
+            self.models.config.width,
+            &layer,
+            occ,
+            self.stage,
+        )?;
+        if !search {
+            return Ok(());
+        }
+        orient::orientation(occ, self.stage, &mut self.orient[..n])?;
+        let orient = ImageView::new(&self.orient[..n], ww, wh)?;
+        let found: ProposalCount = edge_boxes::propose(
+            &self.cfg.edge_boxes,
+            occ,
+            orient,
+            &layer,
+            Some(&self.models.prior),
+            self.stage,
+            self.props,
+        )?;
+        self.report.layer_proposal_overflow += found.overflow;
+        let props = &self.props[..found.count];
+        observe(&Stage::LayerProposals {
+            layer: k,
+            boxes: props,
+        });
+        let room = self.pool.len() - self.pooled;
+        let take = props.len().min(room);
+        self.pool[self.pooled..self.pooled + take].copy_from_slice(&props[..take]);
+        self.pooled += take;
+        self.report.proposal_overflow += props.len() - take;
+        Ok(())
+    }
+}
+
+/// Scales a Q0.16 map so that its maximum is 65535 (an all-zero map stays zero).
+fn normalise_max(map: &mut [u16]) {
+    let max = map.iter().copied().max().unwrap_or(0) as u32;
+    if max > 0 && max < 65535 {
+        for v in map.iter_mut() {
+            *v = ((*v as u32 * 65535 + max / 2) / max) as u16;
+        }
+    }
+}
+
+/// Folds a layer's occlusion map into the frame map (pixel-wise maximum); `tmp` holds the
+/// layer's rectangle.
+fn merge_occlusion(
+    frame_occ: &mut [u16],
+    frame_width: usize,
+    layer: &LayerFrame,
+    occ: ImageView<'_, u16>,
+    tmp: &mut [u8],
+) -> Result<(), Error> {
+    let (rw, rh) = (layer.rect.w as usize, layer.rect.h as usize);
+    let tmp = Arena::new(tmp).take::<u16>(rw * rh)?;
+    resize(occ, rw, rh, tmp)?;
+    let (x0, y0) = (layer.rect.x as usize, layer.rect.y as usize);
+    for y in 0..rh {
+        let at = (y0 + y) * frame_width + x0;
+        let row = frame_occ
+            .get_mut(at..at + rw)
+            .ok_or(Error::RectOutOfBounds)?;
+        for (o, &v) in row.iter_mut().zip(&tmp[y * rw..(y + 1) * rw]) {
+            *o = (*o).max(v);
+        }
+    }
+    Ok(())
+}
+
+/// Runs the chain on one frame. `proposals`: score these boxes (frame coordinates) instead
+/// of searching (the "regressor on precomputed proposals" mode); `observe` sees every stage.
+pub fn detect(
+    models: &Models<'_>,
+    cfg: &DetectorConfig,
+    rgb: ImageView<'_, [u8; 3]>,
+    proposals: Option<&[Proposal]>,
+    scratch: &mut [u8],
+    out: Output<'_>,
+    observe: &mut dyn FnMut(&Stage<'_>),
+) -> Result<Report, Error> {
+    let c = &models.config;
+    let (w, h) = (c.width, c.height);
+    if (rgb.width(), rgb.height()) != (w, h) {
+        return Err(Error::SizeMismatch {
+            expected: (w, h),
+            got: (rgb.width(), rgb.height()),
+        });
+    }
+    if out.prob.len() < w * h {
+        return Err(Error::BufferTooSmall {
+            needed: w * h,
+            got: out.prob.len(),
+        });
+    }
+    if out.boxes.len() < cfg.prob.max_kept {
+        return Err(Error::BufferTooSmall {
+            needed: cfg.prob.max_kept,
+            got: out.boxes.len(),
+        });
+    }
+    let needed = scratch_len(models, cfg);
+    if scratch.len() < needed {
+        return Err(Error::BufferTooSmall {
+            needed,
+            got: scratch.len(),
+        });
+    }
+    let layers = c.layers();
+    let base = layers.first().map_or(Rect::default(), |l| l.rect);
+    let mut arena = Arena::new(scratch);
+    let (_, _, n) = largest_layer(c);
+    let e = cfg.max_atomic_edges;
+    let mut run = Run {
+        models,
+        cfg,
+        base,
+        acc: arena.take(base.w as usize * base.h as usize)?,
+        frame_occ: arena.take(w * h)?,
+        pool: arena.take(cfg.max_proposals)?,
+        pooled: 0,
+        props: arena.take(cfg.proposals_per_layer)?,
+        rgb: arena.take(n)?,
+        own: arena.take(n)?,
+        fused: arena.take(n)?,
+        labels: arena.take(n)?,
+        edge_id: arena.take(n)?,
+        occ: arena.take(n)?,
+        orient: arena.take(n)?,
+        table: arena.take(e)?,
+        occ_features: arena.take(e)?,
+        edge_scores: arena.take(e)?,
+        stage: &mut [],
+        report: Report::default(),
+    };
+    let box_features: &mut [[i32; PROPOSAL_FEATURES]] = arena.take(cfg.max_proposals)?;
+    let box_scores: &mut [u16] = arena.take(cfg.max_proposals)?;
+    run.stage = arena.take(stage_len(models, cfg))?;
+
+    let search = proposals.is_none();
+    for k in (0..layers.len()).rev() {
+        run.layer_edges(rgb, k, observe)?;
+        if c.fusion == FusionMode::FarToNear {
+            run.layer_rest(k, search, observe)?;
+        }
+    }
+    if c.fusion == FusionMode::FullCrop {
+        for (k, layer) in layers.iter().enumerate().rev() {
+            working_image(rgb, layer, run.rgb)?;
+            run.layer_rest(k, search, observe)?;
+        }
+    }
+    let mut report = run.report;
+    if models.occlusion.is_none() && !c.plain_edges {
+        return Ok(report);
+    }
+    let frame_occ = ImageView::new(&*run.frame_occ, w, h)?;
+    observe(&Stage::FrameOcclusion { map: frame_occ });
+    let boxes: &[Proposal] = match proposals {
+        Some(given) => given,
+        None => &run.pool[..run.pooled],
+    };
+    report.proposals = boxes.len();
+    let feats = box_features
+        .get_mut(..boxes.len())
+        .ok_or(Error::BufferTooSmall {
+            needed: boxes.len(),
+            got: cfg.max_proposals,
+        })?;
+    {
+        let maps = proposal_features::prepare(rgb, frame_occ, &mut *run.stage)?;
+        proposal_features::features(&maps, boxes, feats)?;
+    }
+    observe(&Stage::Features {
+        boxes,
+        features: feats,
+    });
+    let Some(forest) = models.regressor.as_ref() else {
+        return Ok(report);
+    };
+    let scores = &mut box_scores[..boxes.len()];
+    regressor::score(forest, feats, scores)?;
+    observe(&Stage::Scores { scores });
+    let kept = prob_map::rank(&cfg.prob, boxes, scores, &mut *run.stage, out.boxes)?;
+    report.detections = kept;
+    let ranked = &out.boxes[..kept];
+    observe(&Stage::Ranked { boxes: ranked });
+    prob_map::probability_map(
+        &cfg.prob,
+        ranked,
+        Some(frame_occ),
+        w,
+        h,
+        &mut *run.stage,
+        out.prob,
+    )?;
+    observe(&Stage::Probability {
+        map: ImageView::new(&out.prob[..w * h], w, h)?,
+    });
+    Ok(report)
+}

@@ -13,6 +13,14 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The main job: synthesise test frames, run the shipped bundle, evaluate, write a report.
+    Demo(cmd::demo::Args),
+    /// Train every model of the pipeline on a dataset into one bundle.
+    Train(cmd::train::Args),
+    /// Run the pipeline on frames: probability maps, ranked boxes, overlays.
+    Detect(cmd::detect::Args),
+    /// Per-stage time and scratch memory of the pipeline on one frame (one thread).
+    Bench(cmd::bench::Args),
     /// Write a synthetic road-scene dataset in the Lost and Found layout.
     Synth(cmd::synth::Args),
     /// Evaluate a detector's probability maps and boxes on a dataset split.
@@ -32,6 +40,10 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(a) => cmd::demo::run(a),
+        Command::Train(a) => cmd::train::run(a),
+        Command::Detect(a) => cmd::detect::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::Eval(a) => cmd::eval::run(a),
         Command::EvalEdges(a) => cmd::eval_edges::run(a),

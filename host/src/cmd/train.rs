@@ -1,0 +1,123 @@
+//! `tod train`: trains every model of the pipeline on a dataset in the Lost and Found layout
+//! and writes one bundle (`crate::train`). The edge forest comes from a given edge bundle
+//! (`tod train-edges` makes one; the shipped default is `models/edges-bsds.todm`).
+
+use crate::dataset::laf::Dataset;
+use crate::output::check_file_writable;
+use crate::train::{self, TrainParams};
+use anyhow::{bail, Context, Result};
+use clap::Args as ClapArgs;
+use std::path::PathBuf;
+use std::time::Instant;
+use tod_core::config::FusionMode;
+use tod_core::detector::DetectorConfig;
+
+/// Arguments of `tod train`.
+#[derive(ClapArgs, Debug)]
+pub struct Args {
+    /// Dataset root in the Lost and Found layout.
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// Split to train on.
+    #[arg(long, default_value = "train")]
+    pub split: String,
+    /// Bundle to write (.todm).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Bundle whose edge forest (EDGF section) the pipeline uses.
+    #[arg(long, default_value = "models/edges-bsds.todm")]
+    pub edges: PathBuf,
+    /// Number of pseudo-distance layers K (1..=4).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u8).range(1..=4))]
+    pub layers: u8,
+    /// Working-scale shift per layer, near to far, comma separated (-1 half, 0, 1 doubled),
+    /// e.g. `0,0,0,1` processes the farthest layer upscaled x2.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub shifts: Vec<i8>,
+    /// Edge fusion: `paper` (far to near) or `release` (every layer crops the full sum).
+    #[arg(long, default_value = "paper")]
+    pub fusion: String,
+    /// The baseline: a bundle whose proposals are searched on the fused edges themselves (no
+    /// superpixels, no occlusion classifier); with `--layers 1` it is the single-layer
+    /// edges + Edge Boxes + regressor baseline.
+    #[arg(long)]
+    pub plain_edges: bool,
+    /// Trees of the regression forest.
+    #[arg(long)]
+    pub trees: Option<usize>,
+    /// Seed of the regression forest.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Use only the first N training frames.
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Overwrite an existing --out.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// The fusion mode named on the command line.
+pub fn fusion_mode(name: &str) -> Result<FusionMode> {
+    match name {
+        "paper" => Ok(FusionMode::FarToNear),
+        "release" => Ok(FusionMode::FullCrop),
+        other => bail!("--fusion {other}: expected `paper` or `release`"),
+    }
+}
+
+/// Runs `tod train`.
+pub fn run(args: Args) -> Result<()> {
+    check_file_writable(&args.out, args.force)?;
+    let ds = Dataset::open(&args.dataset)?;
+    let mut params = TrainParams {
+        fusion: fusion_mode(&args.fusion)?,
+        shifts: args.shifts.clone(),
+        plain_edges: args.plain_edges,
+        limit: args.limit,
+        ..TrainParams::default()
+    };
+    params.layers.layers = args.layers as usize;
+    if let Some(t) = args.trees {
+        params.forest.trees = t;
+    }
+    if let Some(s) = args.seed {
+        params.forest.seed = s;
+    }
+    let t = Instant::now();
+    let (bytes, summary) = train::train(
+        &ds,
+        &args.split,
+        &args.edges,
+        &params,
+        &DetectorConfig::default(),
+    )?;
+    std::fs::write(&args.out, &bytes)
+        .with_context(|| format!("{}: cannot write", args.out.display()))?;
+    println!(
+        "trained on {} frames ({} obstacles) in {:.1} s → {} ({} bytes)",
+        summary.frames,
+        summary.obstacles,
+        t.elapsed().as_secs_f64(),
+        args.out.display(),
+        bytes.len()
+    );
+    for (k, l) in summary.layers.iter().enumerate() {
+        println!(
+            "  layer {}: x {} y {} w {} h {} shift {}",
+            k + 1,
+            l.rect.x,
+            l.rect.y,
+            l.rect.w,
+            l.rect.h,
+            l.shift
+        );
+    }
+    println!(
+        "  occlusion classifier: {} atomic edges ({} positive); regressor: {} samples, {:.0} proposals per frame",
+        summary.atomic_edges.0,
+        summary.atomic_edges.1,
+        summary.regressor_samples,
+        summary.proposals_per_frame
+    );
+    Ok(())
+}
