@@ -92,6 +92,18 @@ impl<'a> Models<'a> {
     }
 }
 
+/// How a layer's occlusion edge map is formed from the classifier's per-edge score s and the
+/// fused edge strength E of the edge's pixels (spec §4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OcclusionBlend {
+    /// s · E, normalised by the layer's maximum: only edges the classifier believes are
+    /// occlusion edges keep their strength.
+    Product,
+    /// The release's F = s² + (1 − s) · U with U = E on boundary pixels, normalised by the
+    /// maximum: every boundary keeps its strength, occlusion edges are boosted.
+    Release,
+}
+
 /// Run-time settings and capacities; defaults follow the reference where it has one.
 #[derive(Clone, Copy, Debug)]
 pub struct DetectorConfig {
@@ -103,6 +115,10 @@ pub struct DetectorConfig {
     pub edge_boxes: EdgeBoxConfig,
     /// Ranking and the probability map.
     pub prob: ProbConfig,
+    /// Occlusion edge map of a layer.
+    pub occlusion_blend: OcclusionBlend,
+    /// Pixels per superpixel: a layer of n pixels asks for n / this regions.
+    pub superpixel_area: usize,
     /// Most superpixels per layer.
     pub max_regions: usize,
     /// Most atomic edges per layer (more are counted in [`Report::atomic_edge_overflow`]).
@@ -123,10 +139,13 @@ impl Default for DetectorConfig {
             superpixels: SuperpixelConfig::default(),
             edge_boxes: EdgeBoxConfig::default(),
             prob: ProbConfig::default(),
-            // The release asks for 1024 superpixels; 4x leaves room for the component split.
-            max_regions: 4096,
+            occlusion_blend: OcclusionBlend::Release,
+            // With superpixel_area this holds a 1.6 Mpixel layer; 3/4 of it is the target.
+            // 16 x 16 pixels: tiny far obstacles (10-20 px) still get their own regions.
+            superpixel_area: 256,
+            max_regions: 8192,
             // About 3 atomic edges per region in a planar adjacency graph.
-            max_atomic_edges: 16384,
+            max_atomic_edges: 32768,
             // The release's maxBoxes is 1e4 per call; 2000 per layer keep the regressor's
             // work bounded and are more than the 1000 the evaluation ranks.
             proposals_per_layer: 2000,
@@ -150,8 +169,12 @@ pub struct Report {
     pub proposal_overflow: usize,
     /// Proposals scored (B^f, or the boxes given from outside).
     pub proposals: usize,
-    /// Ranked boxes written to [`Output::boxes`].
+    /// Ranked boxes written to [`Output::boxes`] (every proposal that survived the NMS, up
+    /// to [`ProbConfig::max_kept`]).
     pub detections: usize,
+    /// The leading ranked boxes scoring above [`ProbConfig::min_score`]: the ones the
+    /// probability map sums.
+    pub strong: usize,
     /// Ranked boxes that did not fit [`Output::boxes`].
     pub detection_overflow: usize,
 }
@@ -426,13 +449,13 @@ impl Run<'_, '_> {
             return self.search(k, search, observe);
         }
         let img = ImageView::new(&self.rgb[..n], ww, wh)?;
-        let regions = superpixels::segment(
-            &self.cfg.superpixels,
-            img,
-            fused,
-            self.stage,
-            &mut self.labels[..n],
-        )?;
+        // Superpixels of about the same size in every layer: the far layers' small
+        // obstacles need small regions as much as the near ones.
+        let sp = SuperpixelConfig {
+            k: superpixel_count(self.cfg, n),
+            ..self.cfg.superpixels
+        };
+        let regions = superpixels::segment(&sp, img, fused, self.stage, &mut self.labels[..n])?;
         if regions > self.cfg.max_regions {
             return Err(Error::BufferTooSmall {
                 needed: regions,
@@ -476,10 +499,38 @@ impl Run<'_, '_> {
         };
         let scores = &mut self.edge_scores[..count.count];
         occlusion::score(model, feats, scores)?;
-        occlusion::occlusion_map(fused, edge_id, scores, &mut self.occ[..n])?;
-        // The release normalises the occlusion map by its maximum: the proposal thresholds
-        // are relative to the strongest occlusion edge of the layer.
-        normalise_max(&mut self.occ[..n]);
+        match self.cfg.occlusion_blend {
+            OcclusionBlend::Product => {
+                occlusion::occlusion_map(fused, edge_id, scores, &mut self.occ[..n])?;
+                // The release normalises its map by the maximum: the proposal thresholds
+                // are relative to the strongest occlusion edge of the layer.
+                normalise_max(&mut self.occ[..n]);
+            }
+            OcclusionBlend::Release => {
+                // O = the edge's score on its pixels, U = the boundary's fused strength
+                // (the finest level of an ultrametric contour map), F = O² + (1 − O)·U.
+                // `own` and `orient` are free here: the layer's own edges are in the sum,
+                // and the orientation is computed from the result.
+                let ids = &self.edge_id[..n];
+                for (((o, u), &id), &e) in self.orient[..n]
+                    .iter_mut()
+                    .zip(self.own[..n].iter_mut())
+                    .zip(ids)
+                    .zip(&self.fused[..n])
+                {
+                    let s = (id as usize)
+                        .checked_sub(1)
+                        .and_then(|i| scores.get(i).copied());
+                    *o = s.unwrap_or(0);
+                    *u = if s.is_some() { e } else { 0 };
+                }
+                occlusion::fuse_with_ucm(
+                    ImageView::new(&self.orient[..n], ww, wh)?,
+                    ImageView::new(&self.own[..n], ww, wh)?,
+                    &mut self.occ[..n],
+                )?;
+            }
+        }
         self.search(k, search, observe)
     }
 
@@ -529,6 +580,13 @@ impl Run<'_, '_> {
         self.report.proposal_overflow += props.len() - take;
         Ok(())
     }
+}
+
+/// Target superpixel count of an `n`-pixel layer: `n / superpixel_area`, at least 64, and
+/// leaving room under `max_regions` for the split of disconnected regions.
+fn superpixel_count(cfg: &DetectorConfig, n: usize) -> u16 {
+    let cap = (cfg.max_regions * 3 / 4).min(u16::MAX as usize);
+    (n / cfg.superpixel_area.max(1)).clamp(64, cap.max(64)) as u16
 }
 
 /// Scales a Q0.16 map so that its maximum is 65535 (an all-zero map stays zero).
@@ -679,13 +737,24 @@ pub fn detect(
     let scores = &mut box_scores[..boxes.len()];
     regressor::score(forest, feats, scores)?;
     observe(&Stage::Scores { scores });
-    let kept = prob_map::rank(&cfg.prob, boxes, scores, &mut *run.stage, out.boxes)?;
+    // Every box is ranked (up to max_kept, after NMS) so that the box list serves the
+    // recall-at-n evaluation; the probability map sums only those above min_score.
+    let all = ProbConfig {
+        min_score: 0,
+        ..cfg.prob
+    };
+    let kept = prob_map::rank(&all, boxes, scores, &mut *run.stage, out.boxes)?;
     report.detections = kept;
     let ranked = &out.boxes[..kept];
     observe(&Stage::Ranked { boxes: ranked });
+    let strong = ranked
+        .iter()
+        .take_while(|b| b.score > cfg.prob.min_score)
+        .count();
+    report.strong = strong;
     prob_map::probability_map(
         &cfg.prob,
-        ranked,
+        &ranked[..strong],
         Some(frame_occ),
         w,
         h,

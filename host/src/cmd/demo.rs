@@ -70,6 +70,7 @@ pub fn run(args: Args) -> Result<()> {
         split: "test".into(),
         out: det.clone(),
         proposals: None,
+        boxes: "ranked".into(),
         overlay_boxes: 20,
         force: args.force,
     })?;
@@ -80,6 +81,7 @@ pub fn run(args: Args) -> Result<()> {
             split: "test".into(),
             out: args.out.join("real"),
             proposals: None,
+            boxes: "ranked".into(),
             overlay_boxes: 20,
             force: args.force,
         })?;

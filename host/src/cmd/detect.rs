@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use tod_core::detector::{self, DetectorConfig, Models, Output, Report};
+use tod_core::detector::{self, DetectorConfig, Models, Output, Report, Stage};
 use tod_core::prob_map::ScoredBox;
 use tod_core::proposals::Proposal;
 use tod_core::{ImageView, Rect};
@@ -45,6 +45,11 @@ pub struct Args {
     /// searching for proposals; needs a single input image.
     #[arg(long)]
     pub proposals: Option<PathBuf>,
+    /// What `<frame>_boxes.json` holds: `ranked` (the regressor's ranking after NMS, the
+    /// default) or `proposals` (the pooled edge-box proposals of every layer by objectness,
+    /// before the regressor: the proposal stage's own recall).
+    #[arg(long, default_value = "ranked")]
+    pub boxes: String,
     /// Boxes drawn on the overlay.
     #[arg(long, default_value_t = 20)]
     pub overlay_boxes: usize,
@@ -144,6 +149,7 @@ pub fn detect_image(
     cfg: &DetectorConfig,
     img: &image::RgbImage,
     proposals: Option<&[Proposal]>,
+    raw_proposals: bool,
     scratch: &mut Vec<u8>,
 ) -> Result<Detection> {
     let (w, h) = (img.width() as usize, img.height() as usize);
@@ -160,6 +166,7 @@ pub fn detect_image(
     scratch.resize(detector::scratch_len(models, cfg), 0);
     let mut prob = vec![0u16; w * h];
     let mut boxes = vec![ScoredBox::default(); cfg.prob.max_kept];
+    let mut pooled: Vec<Proposal> = Vec::new();
     let report = detector::detect(
         models,
         cfg,
@@ -170,10 +177,31 @@ pub fn detect_image(
             prob: &mut prob,
             boxes: &mut boxes,
         },
-        &mut |_| {},
+        &mut |s| {
+            if let (true, Stage::Features { boxes, .. }) = (raw_proposals, s) {
+                pooled = boxes.to_vec();
+            }
+        },
     )
     .map_err(|e| anyhow!("{e}"))?;
     boxes.truncate(report.detections);
+    if raw_proposals {
+        // Objectness order; scores rescaled to [0, 1] by the frame's best.
+        pooled.sort_by(|a, b| b.score.cmp(&a.score));
+        let best = pooled.first().map_or(1, |p| p.score.max(1)) as u64;
+        boxes = pooled
+            .iter()
+            .take(cfg.prob.max_kept)
+            .map(|p| ScoredBox {
+                x: p.x,
+                y: p.y,
+                w: p.w,
+                h: p.h,
+                score: (p.score as u64 * 65535 / best) as u16,
+                reserved: 0,
+            })
+            .collect();
+    }
     Ok(Detection {
         prob,
         boxes,
@@ -239,6 +267,11 @@ pub fn run(args: Args) -> Result<()> {
     let models =
         Models::from_bundle(&bytes).map_err(|e| anyhow!("{}: {e}", args.model.display()))?;
     let cfg = DetectorConfig::default();
+    let raw = match args.boxes.as_str() {
+        "ranked" => false,
+        "proposals" => true,
+        other => bail!("--boxes {other}: expected `ranked` or `proposals`"),
+    };
     let frames = inputs(&args.input, &args.split)?;
     let given = match &args.proposals {
         Some(p) => {
@@ -263,7 +296,7 @@ pub fn run(args: Args) -> Result<()> {
         .map_init(Vec::new, |scratch, f| {
             let img = imageio::read_rgb8(&f.path, None)?;
             let t = Instant::now();
-            let d = detect_image(&models, &cfg, &img, given.as_deref(), scratch)
+            let d = detect_image(&models, &cfg, &img, given.as_deref(), raw, scratch)
                 .with_context(|| f.path.display().to_string())?;
             let ms = t.elapsed().as_secs_f64() * 1e3;
             write_frame(&args.out, &f.name, &img, &d, args.overlay_boxes)?;
