@@ -30,7 +30,7 @@ use crate::proposals::prior::SizePrior;
 use crate::proposals::{Proposal, ProposalCount};
 use crate::regressor::{self, RegressionForest};
 use crate::superpixels::{self, SuperpixelConfig};
-use crate::{fusion, Error, ImageView, Rect};
+use crate::{fusion, triangle, Error, ImageView, Rect};
 
 /// The models of a bundle. The occlusion classifier and the regressor are optional so that
 /// the trainer can run the chain before they exist; [`detect`] stops where a model is missing.
@@ -117,6 +117,9 @@ pub struct DetectorConfig {
     pub prob: ProbConfig,
     /// Occlusion edge map of a layer.
     pub occlusion_blend: OcclusionBlend,
+    /// Triangle radius that spreads the frame's occlusion map into the probability map's
+    /// background (at most [`triangle::MAX_RADIUS`]).
+    pub background_radius: usize,
     /// Pixels per superpixel: a layer of n pixels asks for n / this regions.
     pub superpixel_area: usize,
     /// Most superpixels per layer.
@@ -140,6 +143,8 @@ impl Default for DetectorConfig {
             edge_boxes: EdgeBoxConfig::default(),
             prob: ProbConfig::default(),
             occlusion_blend: OcclusionBlend::Release,
+            // About the height of a far obstacle: its interior gets a share of its outline.
+            background_radius: 8,
             // With superpixel_area this holds a 1.6 Mpixel layer; 3/4 of it is the target.
             // 16 x 16 pixels: tiny far obstacles (10-20 px) still get their own regions.
             superpixel_area: 256,
@@ -309,6 +314,10 @@ fn largest_layer(config: &PipelineConfig) -> (usize, usize, usize) {
 fn stage_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
     let c = &models.config;
     let mut most = proposal_features::scratch_len(c.width, c.height)
+        .max(bytes_for::<u32>(triangle::scratch_len(
+            c.width,
+            cfg.background_radius,
+        )))
         .max(prob_map::rank_scratch_len(cfg.max_proposals))
         .max(prob_map::map_scratch_len(c.width, c.height));
     for l in c.layers() {
@@ -353,6 +362,7 @@ pub fn scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
         + bytes_for::<u16>(e)
         + bytes_for::<[i32; PROPOSAL_FEATURES]>(cfg.max_proposals)
         + bytes_for::<u16>(cfg.max_proposals)
+        + bytes_for::<u16>(c.width * c.height)
         + stage_len(models, cfg)
 }
 
@@ -691,6 +701,7 @@ pub fn detect(
     };
     let box_features: &mut [[i32; PROPOSAL_FEATURES]] = arena.take(cfg.max_proposals)?;
     let box_scores: &mut [u16] = arena.take(cfg.max_proposals)?;
+    let background: &mut [u16] = arena.take(w * h)?;
     run.stage = arena.take(stage_len(models, cfg))?;
 
     let search = proposals.is_none();
@@ -712,6 +723,14 @@ pub fn detect(
     }
     let frame_occ = ImageView::new(&*run.frame_occ, w, h)?;
     observe(&Stage::FrameOcclusion { map: frame_occ });
+    // The background of the probability map: the occlusion edges spread by a triangle
+    // filter, so pixels inside and near edge structure outrank flat road.
+    {
+        let tmp = Arena::new(&mut *run.stage)
+            .take::<u32>(triangle::scratch_len(w, cfg.background_radius))?;
+        triangle::smooth(frame_occ, cfg.background_radius, tmp, background)?;
+    }
+    let background_view = ImageView::new(&*background, w, h)?;
     let boxes: &[Proposal] = match proposals {
         Some(given) => given,
         None => &run.pool[..run.pooled],
@@ -755,7 +774,7 @@ pub fn detect(
     prob_map::probability_map(
         &cfg.prob,
         &ranked[..strong],
-        Some(frame_occ),
+        Some(background_view),
         w,
         h,
         &mut *run.stage,
