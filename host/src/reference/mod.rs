@@ -3,6 +3,7 @@
 
 pub mod channels;
 pub mod edges;
+pub mod fusion;
 pub mod occlusion;
 pub mod pipeline;
 pub mod prob_map;
