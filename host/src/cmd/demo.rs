@@ -72,6 +72,7 @@ pub fn run(args: Args) -> Result<()> {
         proposals: None,
         overlay_boxes: 20,
         force: args.force,
+        float: false,
     })?;
     if let Some(real) = &args.real {
         detect::run(detect::Args {
@@ -82,6 +83,7 @@ pub fn run(args: Args) -> Result<()> {
             proposals: None,
             overlay_boxes: 20,
             force: args.force,
+            float: false,
         })?;
     }
     println!("[3/3] evaluating → {}", ev.display());

@@ -51,6 +51,10 @@ pub struct Args {
     /// Write into a non-empty output folder, overwriting files of the same name.
     #[arg(long)]
     pub force: bool,
+    /// Run the f64 float reference of the chain (`reference::pipeline`) instead of the
+    /// fixed-point core: same files and formats, much slower.
+    #[arg(long)]
+    pub float: bool,
 }
 
 /// One input frame: its name and image file.
@@ -257,14 +261,27 @@ pub fn run(args: Args) -> Result<()> {
         None => None,
     };
     prepare_dir(&args.out, args.force)?;
+    let float = args
+        .float
+        .then(|| crate::reference::pipeline::FloatModels::new(&models))
+        .transpose()?;
     let bar = crate::progress::bar(frames.len() as u64, "detect");
     let logs: Vec<FrameLog> = frames
         .par_iter()
         .map_init(Vec::new, |scratch, f| {
             let img = imageio::read_rgb8(&f.path, None)?;
             let t = Instant::now();
-            let d = detect_image(&models, &cfg, &img, given.as_deref(), scratch)
-                .with_context(|| f.path.display().to_string())?;
+            let d = match &float {
+                Some(fm) => crate::reference::pipeline::detect_image_float(
+                    &models,
+                    fm,
+                    &cfg,
+                    &img,
+                    given.as_deref(),
+                ),
+                None => detect_image(&models, &cfg, &img, given.as_deref(), scratch),
+            }
+            .with_context(|| f.path.display().to_string())?;
             let ms = t.elapsed().as_secs_f64() * 1e3;
             write_frame(&args.out, &f.name, &img, &d, args.overlay_boxes)?;
             bar.inc(1);

@@ -165,8 +165,8 @@ mod tests {
         eprintln!("fused maps, fixed vs float: max abs error {worst:.2e}");
         // Each add rounds to Q2.14 (0.5 · 2^−14) after a Q0.16 resampling (0.5 · 2^−16), the
         // read-back resampling rounds again, and the division by a maximum of at least 1/2
-        // doubles that; measured 1.4e-4 here.
-        assert!(worst <= 2.5e-4, "{worst}");
+        // doubles that; measured 8.7e-5 here.
+        assert!(worst <= 1.5e-4, "{worst}");
     }
 
     #[test]

@@ -1,1 +1,563 @@
-//! Float reference of the whole chain.
+//! Float reference of the whole chain (spec §0): `tod_core::detector::detect` stage for stage
+//! with the f64 stages of this module's siblings, on the same (quantised) models of a bundle.
+//!
+//! Order and stage boundaries are the core's: layers far to near; a layer's working image
+//! (its rectangle cropped and resampled bilinearly, rounded to 8 bits as the core's); its own
+//! edges E_k ([`super::edges::detect_float`], unthinned, clamped to [0, 1] as the core's Q0.16
+//! saturates); the fusion ([`super::fusion`], far to near or, in the release's mode, every
+//! layer reading its crop of the full sum); superpixels, atomic edges, occlusion features, the
+//! linear classifier's score, the occlusion map O_k normalised by its maximum (or O_k = Ê_k
+//! with `plain_edges`); the frame occlusion map as the pixel-wise maximum of the layers' maps
+//! resampled to frame pixels; edge-box proposals per layer (orientation from
+//! [`super::edges::orientation`]) pooled far to near into B^f; the 20 proposal features on the
+//! frame map, the forest's score, ranking and the probability map with the frame occlusion map
+//! as background.
+//!
+//! Units: every map is real-valued with 1 standing for the core's 65535 (edge strengths for
+//! the core's 65536; the difference, 2^−16, is far below every error measured). The stages
+//! whose float reference takes a u16 map (superpixels, atomic edges, occlusion features and
+//! map) get the float fused map rounded to Q0.16 (`round(v · 65535)`), the only rounding in
+//! the chain apart from the 8-bit working image and the proposals' edge-box scores stored as
+//! Q16.16 in [`Proposal`] (the feature code reads them from there).
+//!
+//! Models: the edge forest as [`super::edges::forest_of_model`] decodes it; the occlusion
+//! classifier's decoded weights `m · 2^−e` and bias / 2^32 ([`LinearScore`]); the regression
+//! forest's nodes with thresholds compared as `x < threshold / 65536` on float features and
+//! leaves `value / 65536` ([`forest_of_model`]). Capacities are the core's
+//! ([`DetectorConfig`]): atomic edges per layer, proposals per layer and pooled.
+
+use super::edges::{self, Plane};
+use super::fusion::FloatFusion;
+use super::occlusion::{self as occ, LinearScore, OcclusionInput};
+use super::prob_map::{self, ProbParams, RankedBox};
+use super::proposals::{propose_float, FloatBox, FloatConfig};
+use super::regressor;
+use super::superpixels::{extract_float, segment_float};
+use crate::edges::model::EdgeForest;
+use crate::train::regressor::{Node, TrainedForest};
+use anyhow::{bail, ensure, Result};
+use tod_core::atomic_edges::AtomicEdge;
+use tod_core::config::FusionMode;
+use tod_core::detector::{DetectorConfig, Models};
+use tod_core::layers::LayerFrame;
+use tod_core::occlusion::{OcclusionModel, FEATURES};
+use tod_core::proposal_features::PROPOSAL_FEATURES;
+use tod_core::proposals::Proposal;
+use tod_core::regressor::RegressionForest;
+use tod_core::Rect;
+
+/// The models of a bundle decoded once for the float chain.
+#[derive(Clone, Debug)]
+pub struct FloatModels {
+    /// The edge forest as plain data.
+    pub edges: EdgeForest,
+    /// The occlusion classifier in real units (`None` for a plain-edges bundle).
+    pub occlusion: Option<LinearScore>,
+    /// The regression forest with float leaves (integer thresholds, compared / 65536).
+    pub regressor: TrainedForest,
+}
+
+impl FloatModels {
+    /// Decodes the models of a complete bundle (an error when the classifier or the regressor
+    /// the chain needs is missing).
+    pub fn new(models: &Models<'_>) -> Result<Self> {
+        let occlusion = models.occlusion.as_ref().map(linear_of_model);
+        if occlusion.is_none() && !models.config.plain_edges {
+            bail!("the bundle has no occlusion classifier (OCCL) and is not a plain-edges bundle");
+        }
+        let Some(forest) = models.regressor.as_ref() else {
+            bail!("the bundle has no regression forest (RFRG)");
+        };
+        Ok(Self {
+            edges: edges::forest_of_model(&models.edges),
+            occlusion,
+            regressor: forest_of_model(forest)?,
+        })
+    }
+}
+
+/// The occlusion classifier's decoded weights in real units: weight `m · 2^−e` per feature
+/// LSB, bias / 2^32.
+pub fn linear_of_model(model: &OcclusionModel<'_>) -> LinearScore {
+    let weights = std::array::from_fn(|j| {
+        let (m, e) = model.weight(j);
+        f64::from(m) * 2f64.powi(-i32::from(e))
+    });
+    LinearScore {
+        weights,
+        bias: model.bias() as f64 / 2f64.powi(32),
+    }
+}
+
+/// The regression forest of a parsed `RFRG` section as trees of [`Node`]s: children become
+/// indices inside their tree, leaves their value / 65536. Tree boundaries are recovered by
+/// walking each tree from its root (the next tree starts after the last node reached), and
+/// must end exactly at the section's node count.
+pub fn forest_of_model(model: &RegressionForest<'_>) -> Result<TrainedForest> {
+    let mut trees = Vec::with_capacity(model.trees());
+    let mut start = 0usize;
+    for t in 0..model.trees() {
+        ensure!(start < model.nodes(), "tree {t} starts beyond the nodes");
+        let mut end = start + 1;
+        let mut stack = vec![start];
+        while let Some(i) = stack.pop() {
+            let n = model.node(i);
+            if n.child != 0 {
+                let c = n.child as usize;
+                ensure!(
+                    c > i && c + 1 < model.nodes(),
+                    "node {i}: child {c} out of range"
+                );
+                end = end.max(c + 2);
+                stack.extend([c, c + 1]);
+            }
+        }
+        let nodes = (start..end)
+            .map(|i| {
+                let n = model.node(i);
+                if n.child == 0 {
+                    Node::Leaf(f64::from(n.a) / 65536.0)
+                } else {
+                    Node::Split {
+                        feature: n.a as u8,
+                        threshold: n.threshold,
+                        left: (n.child as usize - start) as u32,
+                    }
+                }
+            })
+            .collect();
+        trees.push(nodes);
+        start = end;
+    }
+    ensure!(
+        start == model.nodes(),
+        "trees span {start} of {} nodes",
+        model.nodes()
+    );
+    Ok(TrainedForest { trees })
+}
+
+/// Everything the float chain computed for one layer (working coordinates unless stated).
+#[derive(Clone, Debug)]
+pub struct FloatLayer {
+    /// Where the layer sits in the frame.
+    pub frame: LayerFrame,
+    /// The working image, 8-bit RGB.
+    pub rgb: Vec<[u8; 3]>,
+    /// Own edge map E_k, [0, 1].
+    pub edges: Plane,
+    /// Fused map Ê_k, [0, 1], maximum 1 (0 everywhere when there is no edge).
+    pub fused: Plane,
+    /// Superpixel count (0 with `plain_edges`).
+    pub regions: usize,
+    /// Superpixel labels (empty with `plain_edges`).
+    pub labels: Vec<u16>,
+    /// Atomic-edge ids per pixel: 0 none, else 1 + index into `table`.
+    pub edge_id: Vec<u16>,
+    /// The atomic-edge table.
+    pub table: Vec<AtomicEdge>,
+    /// Atomic edges beyond the capacity.
+    pub atomic_edge_overflow: usize,
+    /// Occlusion features per atomic edge (units of the core's features).
+    pub occ_features: Vec<[f64; FEATURES]>,
+    /// Classifier score per atomic edge, [0, 1].
+    pub edge_scores: Vec<f64>,
+    /// Occlusion map O_k, [0, 1], maximum 1 (Ê_k with `plain_edges`).
+    pub occlusion: Plane,
+    /// The layer's proposals, frame coordinates, best first (empty when boxes were given).
+    pub proposals: Vec<FloatBox>,
+}
+
+/// The float chain's result and every intermediate stage.
+#[derive(Clone, Debug)]
+pub struct FloatDetection {
+    /// Frame width.
+    pub width: usize,
+    /// Frame height.
+    pub height: usize,
+    /// Per layer, index 0 = nearest (as the core's `layer` numbers).
+    pub layers: Vec<FloatLayer>,
+    /// Frame occlusion map (maximum over layers), [0, 1], `width · height`.
+    pub frame_occlusion: Vec<f64>,
+    /// The scored boxes: pooled B^f (edge-box score as Q16.16) or the given ones.
+    pub boxes: Vec<Proposal>,
+    /// Proposals that did not fit the pool.
+    pub proposal_overflow: usize,
+    /// Their 20 features, real units.
+    pub features: Vec<[f64; PROPOSAL_FEATURES]>,
+    /// Their forest scores, [0, 1].
+    pub scores: Vec<f64>,
+    /// Ranked detections, best first.
+    pub ranked: Vec<RankedBox>,
+    /// Probability per frame pixel, [0, 1].
+    pub prob: Vec<f64>,
+}
+
+/// The ranking parameters of a core configuration in real units.
+pub fn prob_params(cfg: &DetectorConfig) -> ProbParams {
+    let p = &cfg.prob;
+    ProbParams {
+        min_score: f64::from(p.min_score) / 65536.0,
+        nms_iou: p.nms_iou.0 as f64 / p.nms_iou.1 as f64,
+        max_kept: p.max_kept,
+        ceiling: f64::from(p.background_ceiling) / 65535.0,
+    }
+}
+
+/// A layer's working image: its rectangle of `rgb` (`width` pixels per row) resampled
+/// bilinearly per channel in f64 and rounded to 8 bits.
+pub fn working_image(rgb: &[[u8; 3]], width: usize, layer: &LayerFrame) -> Vec<[u8; 3]> {
+    let r = layer.rect;
+    let (rw, rh) = (r.w as usize, r.h as usize);
+    let (ww, wh) = layer.working_size();
+    let planes: Vec<Plane> = (0..3)
+        .map(|k| {
+            let mut v = Vec::with_capacity(rw * rh);
+            for y in r.y as usize..r.y as usize + rh {
+                for x in r.x as usize..r.x as usize + rw {
+                    v.push(f64::from(rgb[y * width + x][k]));
+                }
+            }
+            edges::resize(&Plane { w: rw, h: rh, v }, ww, wh)
+        })
+        .collect();
+    (0..ww * wh)
+        .map(|i| std::array::from_fn(|k| planes[k].v[i].round().clamp(0.0, 255.0) as u8))
+        .collect()
+}
+
+/// A [0, 1] map as u16 Q0.16 (1 → 65535).
+fn to_q16(v: &[f64]) -> Vec<u16> {
+    v.iter()
+        .map(|&x| (x * 65535.0).round().clamp(0.0, 65535.0) as u16)
+        .collect()
+}
+
+/// The float chain's per-frame state.
+struct Run<'m> {
+    models: &'m Models<'m>,
+    float: &'m FloatModels,
+    cfg: &'m DetectorConfig,
+    search: Option<FloatConfig>,
+    fusion: FloatFusion,
+    frame_occ: Vec<f64>,
+    pool: Vec<Proposal>,
+    overflow: usize,
+    layers: Vec<Option<FloatLayer>>,
+}
+
+impl Run<'_> {
+    /// Working image and own edges of layer `k`, added to the fusion sum.
+    fn layer_edges(&mut self, rgb: &[[u8; 3]], k: usize) -> Result<()> {
+        let c = &self.models.config;
+        let layer = c.layers()[k];
+        let (ww, wh) = layer.working_size();
+        let img = working_image(rgb, c.width, &layer);
+        let e = &self.cfg.edges;
+        let mut own = edges::detect_float(
+            &self.float.edges,
+            &img,
+            ww,
+            wh,
+            e.sharpen,
+            e.multiscale,
+            e.thin,
+        );
+        for v in own.v.iter_mut() {
+            *v = v.clamp(0.0, 1.0);
+        }
+        self.fusion.accumulate(&layer, &own)?;
+        self.layers[k] = Some(FloatLayer {
+            frame: layer,
+            rgb: img,
+            edges: own,
+            fused: Plane {
+                w: ww,
+                h: wh,
+                v: Vec::new(),
+            },
+            regions: 0,
+            labels: Vec::new(),
+            edge_id: Vec::new(),
+            table: Vec::new(),
+            atomic_edge_overflow: 0,
+            occ_features: Vec::new(),
+            edge_scores: Vec::new(),
+            occlusion: Plane {
+                w: ww,
+                h: wh,
+                v: Vec::new(),
+            },
+            proposals: Vec::new(),
+        });
+        Ok(())
+    }
+
+    /// Everything after the fusion for layer `k`.
+    fn layer_rest(&mut self, k: usize) -> Result<()> {
+        let Some(mut l) = self.layers[k].take() else {
+            bail!("layer {k}: fusion read before its edges were added");
+        };
+        let (ww, wh) = l.frame.working_size();
+        l.fused = self.fusion.extract(&l.frame)?.0;
+        if self.models.config.plain_edges {
+            l.occlusion = l.fused.clone();
+        } else {
+            let Some(model) = self.float.occlusion.as_ref() else {
+                bail!("no occlusion classifier");
+            };
+            let fused = to_q16(&l.fused.v);
+            let (regions, labels) = segment_float(&self.cfg.superpixels, &l.rgb, &fused, ww, wh);
+            ensure!(
+                regions <= self.cfg.max_regions,
+                "layer {k}: {regions} superpixels, capacity {}",
+                self.cfg.max_regions
+            );
+            let (count, edge_id, table) =
+                extract_float(&labels, &fused, ww, wh, self.cfg.max_atomic_edges);
+            let feats = occ::features(&OcclusionInput {
+                width: ww,
+                height: wh,
+                rgb: &l.rgb,
+                edges: &fused,
+                labels: &labels,
+                regions,
+                edge_id: &edge_id,
+                table: &table,
+            })?;
+            let scores: Vec<f64> = feats.iter().map(|f| model.score(f)).collect();
+            let mut o = occ::occlusion_map(&fused, &edge_id, &scores);
+            let max = o.iter().copied().fold(0.0, f64::max);
+            if max > 0.0 {
+                for v in o.iter_mut() {
+                    *v /= max;
+                }
+            }
+            l.regions = regions;
+            l.labels = labels;
+            l.edge_id = edge_id;
+            l.table = table;
+            l.atomic_edge_overflow = count.overflow;
+            l.occ_features = feats;
+            l.edge_scores = scores;
+            l.occlusion = Plane { w: ww, h: wh, v: o };
+        }
+        self.merge(&l);
+        if let Some(fc) = &self.search {
+            let orient = edges::orientation(&l.occlusion);
+            l.proposals = propose_float(
+                fc,
+                &l.occlusion.v,
+                &orient.v,
+                (ww, wh),
+                &l.frame,
+                Some(&self.models.prior),
+                self.cfg.proposals_per_layer,
+            );
+            for b in &l.proposals {
+                if self.pool.len() < self.cfg.max_proposals {
+                    self.pool.push(Proposal {
+                        x: b.rect.x,
+                        y: b.rect.y,
+                        w: b.rect.w,
+                        h: b.rect.h,
+                        score: (b.score * 65536.0).round().clamp(0.0, u32::MAX as f64) as u32,
+                    });
+                } else {
+                    self.overflow += 1;
+                }
+            }
+        }
+        self.layers[k] = Some(l);
+        Ok(())
+    }
+
+    /// Folds a layer's occlusion map into the frame map (pixel-wise maximum).
+    fn merge(&mut self, l: &FloatLayer) {
+        let r = l.frame.rect;
+        let (rw, rh) = (r.w as usize, r.h as usize);
+        let up = edges::resize(&l.occlusion, rw, rh);
+        let w = self.models.config.width;
+        for y in 0..rh {
+            let at = (r.y as usize + y) * w + r.x as usize;
+            for (o, &v) in self.frame_occ[at..at + rw]
+                .iter_mut()
+                .zip(&up.v[y * rw..(y + 1) * rw])
+            {
+                *o = o.max(v);
+            }
+        }
+    }
+}
+
+/// Runs the float chain on one frame with models decoded by [`FloatModels::new`].
+/// `proposals`: score these boxes (frame coordinates) instead of searching.
+pub fn detect_float_with(
+    models: &Models<'_>,
+    float: &FloatModels,
+    cfg: &DetectorConfig,
+    rgb: &image::RgbImage,
+    proposals: Option<&[Proposal]>,
+) -> Result<FloatDetection> {
+    let c = &models.config;
+    let (w, h) = (c.width, c.height);
+    ensure!(
+        (rgb.width() as usize, rgb.height() as usize) == (w, h),
+        "frame is {}x{}, the bundle was trained for {w}x{h} frames",
+        rgb.width(),
+        rgb.height()
+    );
+    let px: Vec<[u8; 3]> = rgb.pixels().map(|p| p.0).collect();
+    let layers = c.layers();
+    let base = layers.first().map_or(Rect::default(), |l| l.rect);
+    let mut run = Run {
+        models,
+        float,
+        cfg,
+        search: proposals.is_none().then(|| FloatConfig::from(&cfg.edge_boxes)),
+        fusion: FloatFusion::new(base),
+        frame_occ: vec![0.0; w * h],
+        pool: Vec::new(),
+        overflow: 0,
+        layers: vec![None; layers.len()],
+    };
+    for k in (0..layers.len()).rev() {
+        run.layer_edges(&px, k)?;
+        if c.fusion == FusionMode::FarToNear {
+            run.layer_rest(k)?;
+        }
+    }
+    if c.fusion == FusionMode::FullCrop {
+        for k in (0..layers.len()).rev() {
+            run.layer_rest(k)?;
+        }
+    }
+    let boxes: Vec<Proposal> = match proposals {
+        Some(given) => given.to_vec(),
+        None => std::mem::take(&mut run.pool),
+    };
+    let features = regressor::features(&px, &run.frame_occ, w, h, &boxes);
+    let scores: Vec<f64> = features
+        .iter()
+        .map(|f| regressor::predict(&float.regressor, f))
+        .collect();
+    let params = prob_params(cfg);
+    let ranked = prob_map::rank(&params, &boxes, &scores);
+    let prob = prob_map::probability_map(&params, &ranked, Some(&run.frame_occ), w, h);
+    Ok(FloatDetection {
+        width: w,
+        height: h,
+        layers: run.layers.into_iter().flatten().collect(),
+        frame_occlusion: run.frame_occ,
+        boxes,
+        proposal_overflow: run.overflow,
+        features,
+        scores,
+        ranked,
+        prob,
+    })
+}
+
+/// Runs the float chain on one frame (decoding the models first; use [`detect_float_with`]
+/// for many frames).
+pub fn detect_float(
+    models: &Models<'_>,
+    cfg: &DetectorConfig,
+    rgb: &image::RgbImage,
+    proposals: Option<&[Proposal]>,
+) -> Result<FloatDetection> {
+    detect_float_with(models, &FloatModels::new(models)?, cfg, rgb, proposals)
+}
+
+/// The float result in the core's output formats: probability map rounded to Q0.16
+/// (65535 = 1) and the ranked boxes with their scores in [0, 1] as `[x, y, w, h, score]`.
+pub fn outputs(d: &FloatDetection) -> (Vec<u16>, Vec<[f64; 5]>) {
+    let rows = d
+        .ranked
+        .iter()
+        .map(|b| {
+            [
+                f64::from(b.rect.x),
+                f64::from(b.rect.y),
+                f64::from(b.rect.w),
+                f64::from(b.rect.h),
+                b.score,
+            ]
+        })
+        .collect();
+    (to_q16(&d.prob), rows)
+}
+
+/// Runs the float chain on one image for `tod detect --float`: the result in the core's
+/// [`crate::cmd::detect::Detection`] (probability map rounded to Q0.16, box scores rounded to
+/// Q0.16 so that `box_row` writes them in [0, 1], the report's counts from the float stages;
+/// proposals a layer cut at its capacity are not counted, as `propose_float` does not report them).
+pub fn detect_image_float(
+    models: &Models<'_>,
+    float: &FloatModels,
+    cfg: &DetectorConfig,
+    img: &image::RgbImage,
+    proposals: Option<&[Proposal]>,
+) -> Result<crate::cmd::detect::Detection> {
+    let d = detect_float_with(models, float, cfg, img, proposals)?;
+    let mut report = tod_core::detector::Report::default();
+    for (k, l) in d.layers.iter().enumerate() {
+        report.regions[k] = l.regions;
+        report.atomic_edges[k] = l.table.len();
+        report.atomic_edge_overflow += l.atomic_edge_overflow;
+    }
+    report.proposal_overflow = d.proposal_overflow;
+    report.proposals = d.boxes.len();
+    report.detections = d.ranked.len();
+    let boxes = d
+        .ranked
+        .iter()
+        .map(|b| tod_core::prob_map::ScoredBox {
+            x: b.rect.x,
+            y: b.rect.y,
+            w: b.rect.w,
+            h: b.rect.h,
+            score: (b.score * 65535.0).round().clamp(0.0, 65535.0) as u16,
+            reserved: 0,
+        })
+        .collect();
+    Ok(crate::cmd::detect::Detection {
+        prob: to_q16(&d.prob),
+        boxes,
+        report,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::regressor::{encode, train, ForestParams};
+    use tod_core::regressor::RegressionForest;
+
+    #[test]
+    fn forest_round_trips_through_the_core_section() {
+        let mut rng = crate::rng::Rng::new(3);
+        let x: Vec<[i32; PROPOSAL_FEATURES]> = (0..300)
+            .map(|_| std::array::from_fn(|_| rng.below(65536) as i32))
+            .collect();
+        let y: Vec<f64> = x.iter().map(|f| f64::from(f[3] % 1000) / 1000.0).collect();
+        let params = ForestParams {
+            trees: 5,
+            ..ForestParams::default()
+        };
+        let trained = train(&x, &y, &params);
+        let bytes = encode(&trained);
+        let core = RegressionForest::parse(&bytes).unwrap();
+        let back = forest_of_model(&core).unwrap();
+        assert_eq!(back.trees.len(), 5);
+        for (a, b) in back.trees.iter().zip(&trained.trees) {
+            assert_eq!(a.len(), b.len());
+        }
+        for f in &x[..50] {
+            let want = f64::from(core.predict(f)) / 65536.0;
+            let got = back.predict(f);
+            // The core rounds the mean of the Q0.16 leaves once.
+            assert!((want - got).abs() <= 0.5 / 65536.0 + 1e-12, "{want} {got}");
+        }
+    }
+}
