@@ -414,7 +414,9 @@ pub fn detect_float_with(
         models,
         float,
         cfg,
-        search: proposals.is_none().then(|| FloatConfig::from(&cfg.edge_boxes)),
+        search: proposals
+            .is_none()
+            .then(|| FloatConfig::from(&cfg.edge_boxes)),
         fusion: FloatFusion::new(base),
         frame_occ: vec![0.0; w * h],
         pool: Vec::new(),
