@@ -310,7 +310,7 @@ fn figures(
     g.layer_props = (lp_hit, lp_tot);
     // Pooled B^f: the float's best 100 by edge-box score.
     let mut fb: Vec<&Proposal> = f.boxes.iter().collect();
-    fb.sort_by(|a, b| b.score.cmp(&a.score));
+    fb.sort_by_key(|b| std::cmp::Reverse(b.score));
     let fr: Vec<Rect> = fb.iter().map(|b| b.rect()).collect();
     let cr: Vec<Rect> = c.boxes.iter().map(|b| b.rect()).collect();
     g.pooled_props = matched(&fr, &cr, 100);
@@ -340,6 +340,17 @@ fn figures(
     g.iso_prob = err(c.prob.iter().map(|&v| f64::from(v) / 65535.0), &p);
     g
 }
+
+/// One frame: its figures, the core's and the float's probability map (Q0.16) and ranked
+/// boxes, and the ground truth.
+type FrameResult = (
+    Figures,
+    Vec<u16>,
+    Vec<Rect>,
+    Vec<u16>,
+    Vec<Rect>,
+    laf::GroundTruth,
+);
 
 /// Headline metrics of a set of frames.
 struct Headline {
@@ -416,14 +427,7 @@ fn float_chain_matches_the_core() {
     let fm = FloatModels::new(&models).unwrap();
     let frames = ds.frames("test").unwrap();
     let t1 = std::time::Instant::now();
-    let runs: Vec<(
-        Figures,
-        Vec<u16>,
-        Vec<Rect>,
-        Vec<u16>,
-        Vec<Rect>,
-        laf::GroundTruth,
-    )> = frames
+    let runs: Vec<FrameResult> = frames
         .par_iter()
         .map(|p| {
             let frame = laf::load_frame(p).unwrap();
