@@ -5,9 +5,12 @@
 //! layers, the small shipped edge forest (`models/edges-bsds-small.todm`) and a forest of a few
 //! trees. Both chains then run on held-out frames. Every stage is compared on what each chain
 //! fed itself (errors accumulate along the chain; the isolated per-stage comparisons live in
-//! the stages' own tests), and the bounds are the measured figures with a margin (see the
-//! constants). `cargo test --release -p tod-host --test pipeline_float -- --nocapture` prints
-//! the figures.
+//! the stages' own tests), and, to tell a wiring fault from accumulated error, each float
+//! stage also runs on the core's own inputs of that stage ("alone"). The bounds are the
+//! measured figures with a margin. Two bundles: the paper's (far-to-near fusion, occlusion
+//! classifier) and the baseline's (plain edges, the release's fusion, layers at half and double
+//! scale). `cargo test --release -p tod-host --test pipeline_float -- --nocapture` prints the
+//! figures.
 
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -384,17 +387,26 @@ fn named(h: &Headline) -> Vec<(&'static str, f64)> {
     ]
 }
 
-#[test]
-fn float_chain_matches_the_core() {
-    let root = std::env::temp_dir().join(format!("tod-pipeline-float-{}", std::process::id()));
+/// Generates `train_frames` + `test_frames` synthetic frames, trains a bundle with `params`,
+/// runs both chains on the test frames; returns each frame's result and the largest headline
+/// metric difference (printing every figure).
+fn run_both(
+    tag: &str,
+    params: &TrainParams,
+    train_frames: usize,
+    test_frames: usize,
+    seed: u64,
+) -> (Vec<FrameResult>, f64) {
+    let root =
+        std::env::temp_dir().join(format!("tod-pipeline-float-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     let t0 = std::time::Instant::now();
     synth::write_dataset(
         &SynthConfig::default(),
         &root,
-        TRAIN_FRAMES,
-        TEST_FRAMES,
-        11,
+        train_frames,
+        test_frames,
+        seed,
         W,
         H,
         &indicatif::ProgressBar::hidden(),
@@ -402,18 +414,11 @@ fn float_chain_matches_the_core() {
     .unwrap();
     let ds = Dataset::open(&root).unwrap();
     let cfg = DetectorConfig::default();
-    let params = TrainParams {
-        forest: ForestParams {
-            trees: 8,
-            ..ForestParams::default()
-        },
-        ..TrainParams::default()
-    };
     let (bundle, summary) = train::train(
         &ds,
         "train",
         &repo().join("models/edges-bsds-small.todm"),
-        &params,
+        params,
         &cfg,
     )
     .unwrap();
@@ -473,6 +478,20 @@ fn float_chain_matches_the_core() {
         mc.len()
     );
 
+    let _ = std::fs::remove_dir_all(&root);
+    (runs, worst)
+}
+
+#[test]
+fn float_chain_matches_the_core() {
+    let params = TrainParams {
+        forest: ForestParams {
+            trees: 8,
+            ..ForestParams::default()
+        },
+        ..TrainParams::default()
+    };
+    let (runs, worst) = run_both("paper", &params, TRAIN_FRAMES, TEST_FRAMES, 11);
     // Over the frames: means averaged, maxima and minima taken, box matches pooled.
     let fig: Vec<&Figures> = runs.iter().map(|r| &r.0).collect();
     let most = |f: &dyn Fn(&Figures) -> f64| fig.iter().map(|g| f(g)).fold(0.0, f64::max);
@@ -567,5 +586,64 @@ fn float_chain_matches_the_core() {
     // the superpixels diverge by themselves (above) and the few proposals per frame then
     // differ, which moves the probability maps' in-box band. Asserted at the measured bound.
     assert!(worst <= 0.2, "largest headline difference {worst}");
-    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// The baseline bundle (plain edges: O_k = Ê_k, no superpixels or classifier) with the
+/// release's fusion (every layer reads its crop of the full sum) and resampled layers (the
+/// nearest at half size, the farthest doubled): the other code paths of the chain.
+#[test]
+fn plain_edges_release_fusion_and_scaled_layers() {
+    let params = TrainParams {
+        fusion: tod_core::config::FusionMode::FullCrop,
+        plain_edges: true,
+        shifts: vec![-1, 0, 0, 1],
+        forest: ForestParams {
+            trees: 8,
+            ..ForestParams::default()
+        },
+        ..TrainParams::default()
+    };
+    let (runs, worst) = run_both("plain", &params, 12, 4, 12);
+    let fig: Vec<&Figures> = runs.iter().map(|r| &r.0).collect();
+    let most = |f: &dyn Fn(&Figures) -> f64| fig.iter().map(|g| f(g)).fold(0.0, f64::max);
+    let share = |f: &dyn Fn(&Figures) -> (usize, usize)| {
+        let (a, b) = fig
+            .iter()
+            .map(|g| f(g))
+            .fold((0, 0), |s, x| (s.0 + x.0, s.1 + x.1));
+        a as f64 / b.max(1) as f64
+    };
+    eprintln!(
+        "image {:.3e} edges {:.3e}/{:.3e} fused {:.3e}/{:.3e} occ {:.3e} frame occ {:.3e} \
+         pooled {:.4} alone {:.4} score chain {:.3e} prob {:.3e} worst {worst:.4}",
+        most(&|g| g.image_px_differ),
+        most(&|g| g.edges.0),
+        most(&|g| g.edges.1),
+        most(&|g| g.fused.0),
+        most(&|g| g.fused.1),
+        most(&|g| g.occlusion.0),
+        most(&|g| g.frame_occ.0),
+        share(&|g| g.pooled_props),
+        share(&|g| g.iso_props),
+        most(&|g| g.score_chain.0),
+        most(&|g| g.prob.0),
+    );
+    for g in &fig {
+        assert_eq!(g.occlusion, g.fused, "plain edges: O_k is the fused map");
+    }
+    // Measured: 1.6e-5 (bilinear halves rounding the other way at shift ±1), edges 3.3e-4 /
+    // 0.016, fused 7.6e-4 / 0.015, frame map 2.6e-4, score 2.0e-3, probability 1.0e-5.
+    assert!(most(&|g| g.image_px_differ) <= 1e-4);
+    assert!(most(&|g| g.edges.0) <= 6e-4 && most(&|g| g.edges.1) <= 0.025);
+    assert!(most(&|g| g.fused.0) <= 1.5e-3 && most(&|g| g.fused.1) <= 0.03);
+    assert!(most(&|g| g.frame_occ.0) <= 6e-4);
+    assert!(most(&|g| g.score_chain.0) <= 0.01);
+    assert!(most(&|g| g.prob.0) <= 1e-4);
+    // Weak: on the dense plain edge maps the float edge-box search keeps other boxes than the
+    // core's (measured 0.238 of the float top-100 matched at IoU >= 0.9 along the chain, 0.359
+    // even on the core's own map).
+    assert!(share(&|g| g.pooled_props) >= 0.15);
+    assert!(share(&|g| g.iso_props) >= 0.25);
+    // Measured 0.0119 (TPR at low FPR; 2 instances, none recalled by either chain).
+    assert!(worst <= 0.03, "largest headline difference {worst}");
 }
