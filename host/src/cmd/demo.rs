@@ -73,6 +73,7 @@ pub fn run(args: Args) -> Result<()> {
         boxes: "ranked".into(),
         overlay_boxes: 20,
         force: args.force,
+        float: false,
     })?;
     if let Some(real) = &args.real {
         detect::run(detect::Args {
@@ -84,6 +85,7 @@ pub fn run(args: Args) -> Result<()> {
             boxes: "ranked".into(),
             overlay_boxes: 20,
             force: args.force,
+            float: false,
         })?;
     }
     println!("[3/3] evaluating → {}", ev.display());
