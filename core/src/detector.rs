@@ -348,7 +348,7 @@ fn stage_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
 /// Scratch bytes [`detect`] needs for the bundle's frame size.
 pub fn scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
     let c = &models.config;
-    let base = c.layers().first().map_or(0, |l| fusion::scratch_elems(l));
+    let base = c.layers().first().map_or(0, fusion::scratch_elems);
     let (_, _, n) = largest_layer(c);
     let e = cfg.max_atomic_edges;
     bytes_for::<u16>(base)

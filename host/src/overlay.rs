@@ -16,11 +16,8 @@ pub fn ramp(v: f64) -> [u8; 3] {
     let t = v * 3.0;
     let i = (t.floor() as usize).min(2);
     let f = t - i as f64;
-    let mut c = [0u8; 3];
-    for k in 0..3 {
-        c[k] = (stops[i][k] * (1.0 - f) + stops[i + 1][k] * f).round() as u8;
-    }
-    c
+    let (a, b) = (stops[i], stops[i + 1]);
+    [0, 1, 2].map(|k| (a[k] * (1.0 - f) + b[k] * f).round() as u8)
 }
 
 /// The image with `prob` (Q0.16, one value per pixel) blended in: opacity grows with the
@@ -31,8 +28,8 @@ pub fn heat(img: &RgbImage, prob: &[u16]) -> RgbImage {
         let v = p as f64 / 65535.0;
         let a = 0.65 * v.sqrt();
         let c = ramp(v);
-        for k in 0..3 {
-            px.0[k] = (px.0[k] as f64 * (1.0 - a) + c[k] as f64 * a).round() as u8;
+        for (p, c) in px.0.iter_mut().zip(c) {
+            *p = (*p as f64 * (1.0 - a) + c as f64 * a).round() as u8;
         }
     }
     out

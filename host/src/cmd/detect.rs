@@ -191,7 +191,7 @@ pub fn detect_image(
     boxes.truncate(report.detections);
     if raw_proposals {
         // Objectness order; scores rescaled to [0, 1] by the frame's best.
-        pooled.sort_by(|a, b| b.score.cmp(&a.score));
+        pooled.sort_by_key(|p| std::cmp::Reverse(p.score));
         let best = pooled.first().map_or(1, |p| p.score.max(1)) as u64;
         boxes = pooled
             .iter()
