@@ -74,6 +74,7 @@ pub fn run(args: Args) -> Result<()> {
         overlay_boxes: 20,
         force: args.force,
         float: false,
+        resize: false,
     })?;
     if let Some(real) = &args.real {
         detect::run(detect::Args {
@@ -86,6 +87,7 @@ pub fn run(args: Args) -> Result<()> {
             overlay_boxes: 20,
             force: args.force,
             float: false,
+            resize: true,
         })?;
     }
     println!("[3/3] evaluating → {}", ev.display());

@@ -50,6 +50,10 @@ pub struct Args {
     /// before the regressor: the proposal stage's own recall).
     #[arg(long, default_value = "ranked")]
     pub boxes: String,
+    /// Resample frames of another size to the bundle's frame size (bilinear) instead of
+    /// refusing them; outputs are at the bundle's size.
+    #[arg(long)]
+    pub resize: bool,
     /// Boxes drawn on the overlay.
     #[arg(long, default_value_t = 20)]
     pub overlay_boxes: usize,
@@ -306,6 +310,12 @@ pub fn run(args: Args) -> Result<()> {
         .par_iter()
         .map_init(Vec::new, |scratch, f| {
             let img = imageio::read_rgb8(&f.path, None)?;
+            let (bw, bh) = (models.config.width as u32, models.config.height as u32);
+            let img = if args.resize && img.dimensions() != (bw, bh) {
+                image::imageops::resize(&img, bw, bh, image::imageops::FilterType::Triangle)
+            } else {
+                img
+            };
             let t = Instant::now();
             let d = match &float {
                 Some(fm) => crate::reference::pipeline::detect_image_float(
