@@ -729,6 +729,8 @@ pub fn detect(
         let tmp = Arena::new(&mut *run.stage)
             .take::<u32>(triangle::scratch_len(w, cfg.background_radius))?;
         triangle::smooth(frame_occ, cfg.background_radius, tmp, background)?;
+        // Spread over the whole background band, so its levels stay distinct.
+        normalise_max(background);
     }
     let background_view = ImageView::new(&*background, w, h)?;
     let boxes: &[Proposal] = match proposals {

@@ -21,7 +21,11 @@ fn bench(c: &mut Criterion) {
         index: 0,
     };
     let frame = render_frame(&SynthConfig::default(), w as u32, h as u32, 1, id);
-    let rgb: Vec<[u8; 3]> = frame.rgb.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    let rgb: Vec<[u8; 3]> = frame
+        .rgb
+        .chunks_exact(3)
+        .map(|p| [p[0], p[1], p[2]])
+        .collect();
     let view = ImageView::new(&rgb, w, h).expect("view");
     let cfg = DetectorConfig::default();
     let mut scratch = vec![0u8; scratch_len(&models, &cfg)];
