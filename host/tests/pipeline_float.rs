@@ -18,6 +18,7 @@ use tod_core::atomic_edges::AtomicEdge;
 use tod_core::detector::{self, DetectorConfig, Models, Output, Stage};
 use tod_core::prob_map::ScoredBox;
 use tod_core::proposals::Proposal;
+use tod_core::superpixels::SuperpixelConfig;
 use tod_core::{ImageView, Rect};
 use tod_host::dataset::laf::{self, Dataset};
 use tod_host::metrics::instance::{match_frame, InstanceMatch, RecallSummary};
@@ -58,6 +59,7 @@ struct CoreRun {
     boxes: Vec<Proposal>,
     scores: Vec<u16>,
     ranked: Vec<ScoredBox>,
+    strong: usize,
     prob: Vec<u16>,
 }
 
@@ -125,6 +127,7 @@ fn core_run(models: &Models<'_>, cfg: &DetectorConfig, img: &image::RgbImage) ->
     .unwrap();
     boxes.truncate(report.detections);
     r.ranked = boxes;
+    r.strong = report.strong;
     r.prob = prob;
     r
 }
@@ -181,6 +184,9 @@ struct Figures {
     iso_occlusion: (f64, f64),
     iso_props: (usize, usize),
     iso_prob: (f64, f64),
+    // Strong (map-summed) and ranked box counts, core and float chain.
+    strong: (usize, usize),
+    ranked: (usize, usize),
 }
 
 fn figures(
@@ -234,7 +240,11 @@ fn figures(
             npix_sp += n;
             g.regions.push((c.regions[i], l.regions));
             // Isolated: superpixels, and occlusion features, score and map.
-            let (_, lab) = segment_float(&cfg.superpixels, &c.rgb[i], &c.fused[i], ww, wh);
+            let sp = SuperpixelConfig {
+                k: pipeline::superpixel_count(&cfg, ww * wh),
+                ..cfg.superpixels
+            };
+            let (_, lab) = segment_float(&sp, &c.rgb[i], &c.fused[i], ww, wh);
             iso_rc += boundary_recall(&c.labels[i], &lab, ww, wh, 1).min(boundary_recall(
                 &lab,
                 &c.labels[i],
@@ -256,11 +266,8 @@ fn figures(
             .unwrap();
             let lin = fm.occlusion.as_ref().unwrap();
             let sc: Vec<f64> = feats.iter().map(|x| lin.score(x)).collect();
-            let mut o = float_occ::occlusion_map(&c.fused[i], &c.edge_id[i], &sc);
-            let mx = o.iter().copied().fold(0.0, f64::max);
-            if mx > 0.0 {
-                o.iter_mut().for_each(|v| *v /= mx);
-            }
+            let o =
+                pipeline::occlusion_of_scores(cfg.occlusion_blend, &c.fused[i], &c.edge_id[i], &sc);
             let (m, x) = err(c.occlusion[i].iter().map(|&v| f64::from(v) / 65535.0), &o);
             iso_o_sum += m * n as f64;
             iso_o_max = iso_o_max.max(x);
@@ -337,10 +344,24 @@ fn figures(
         *out = err(core_scores.iter().copied(), &s);
     }
     g.prob = err(c.prob.iter().map(|&v| f64::from(v) / 65535.0), &f.prob);
+    // The ranking and the map alone: the core's boxes and scores, the background from the
+    // core's frame map.
     let params = pipeline::prob_params(&cfg);
-    let ranked = float_prob::rank(&params, &c.boxes, &core_scores);
-    let p = float_prob::probability_map(&params, &ranked, Some(&core_map), w, h);
+    let (ranked, strong) = pipeline::rank_all(&params, &c.boxes, &core_scores);
+    let same_ranking = ranked.len() == c.ranked.len()
+        && ranked.iter().zip(&c.ranked).all(|(a, b)| {
+            a.rect == b.rect() && (a.score - f64::from(b.score) / 65536.0).abs() < 1e-12
+        });
+    assert!(
+        same_ranking,
+        "ranking of the core's boxes and scores differs"
+    );
+    assert_eq!(strong, c.strong, "strong boxes of the core's ranking");
+    let bg = pipeline::background(&core_map, w, h, cfg.background_radius);
+    let p = float_prob::probability_map(&params, &ranked[..strong], Some(&bg), w, h);
     g.iso_prob = err(c.prob.iter().map(|&v| f64::from(v) / 65535.0), &p);
+    g.strong = (c.strong, f.strong);
+    g.ranked = (c.ranked.len(), f.ranked.len());
     g
 }
 
@@ -492,7 +513,8 @@ fn float_chain_matches_the_core() {
         ..TrainParams::default()
     };
     let (runs, worst) = run_both("paper", &params, TRAIN_FRAMES, TEST_FRAMES, 11);
-    // Over the frames: means averaged, maxima and minima taken, box matches pooled.
+    // Over the frames: the worst frame's figure (largest mean or max error, smallest floor),
+    // box matches pooled.
     let fig: Vec<&Figures> = runs.iter().map(|r| &r.0).collect();
     let most = |f: &dyn Fn(&Figures) -> f64| fig.iter().map(|g| f(g)).fold(0.0, f64::max);
     let least = |f: &dyn Fn(&Figures) -> f64| fig.iter().map(|g| f(g)).fold(1.0, f64::min);
@@ -503,36 +525,44 @@ fn float_chain_matches_the_core() {
             .fold((0, 0), |s, x| (s.0 + x.0, s.1 + x.1));
         a as f64 / b.max(1) as f64
     };
+    // Bounds: the measured figures (release blend of the occlusion map, superpixels sized per
+    // layer, smoothed background, every box ranked) with about 20 % headroom: edges 4.59e-4 /
+    // 0.0162, fused 1.01e-3 / 0.0279, O_k 1.61e-3, frame map 5.90e-4, chain score 6.04e-3,
+    // chain probability 7.98e-4; alone: O_k 4.2e-7 / 1.8e-5, probability 3.6e-6 / 2.88e-5
+    // (the core floors its background band and keeps a one-LSB margin below the ceiling: at
+    // most 2 LSB, the stage's own bound), regressor 0.5 LSB (7.6e-6); superpixels along the
+    // chain 0.966 / 0.968 recall, 0.969 / 0.969 ASA, alone 0.990 / 0.987; float top-100
+    // proposals matched 0.634 pooled, 0.973 alone.
     let chain = [
         (
             "working image pixels differing",
             most(&|g| g.image_px_differ),
             0.0,
         ),
-        ("edges E_k mean abs", most(&|g| g.edges.0), 6e-4),
-        ("edges E_k max abs", most(&|g| g.edges.1), 0.025),
-        ("fused mean abs", most(&|g| g.fused.0), 1.5e-3),
-        ("fused max abs", most(&|g| g.fused.1), 0.04),
-        ("occlusion O_k mean abs", most(&|g| g.occlusion.0), 4e-3),
-        ("frame occlusion mean abs", most(&|g| g.frame_occ.0), 1.5e-3),
+        ("edges E_k mean abs", most(&|g| g.edges.0), 5.5e-4),
+        ("edges E_k max abs", most(&|g| g.edges.1), 0.02),
+        ("fused mean abs", most(&|g| g.fused.0), 1.2e-3),
+        ("fused max abs", most(&|g| g.fused.1), 0.033),
+        ("occlusion O_k mean abs", most(&|g| g.occlusion.0), 2e-3),
+        ("frame occlusion mean abs", most(&|g| g.frame_occ.0), 7e-4),
         (
             "score, regressor alone, max abs",
             most(&|g| g.score_isolated.1),
             1.5e-5,
         ),
-        ("score, chain, mean abs", most(&|g| g.score_chain.0), 0.05),
-        ("probability, chain, mean abs", most(&|g| g.prob.0), 0.01),
+        ("score, chain, mean abs", most(&|g| g.score_chain.0), 7.5e-3),
+        ("probability, chain, mean abs", most(&|g| g.prob.0), 1e-3),
         (
             "occlusion O_k alone, mean abs",
             most(&|g| g.iso_occlusion.0),
-            4e-5,
+            1e-6,
         ),
         (
             "occlusion O_k alone, max abs",
             most(&|g| g.iso_occlusion.1),
-            2e-3,
+            3e-5,
         ),
-        ("probability alone, mean abs", most(&|g| g.iso_prob.0), 1e-6),
+        ("probability alone, mean abs", most(&|g| g.iso_prob.0), 5e-6),
         (
             "probability alone, max abs",
             most(&|g| g.iso_prob.1),
@@ -543,25 +573,25 @@ fn float_chain_matches_the_core() {
         (
             "superpixels, chain, boundary recall core in float",
             least(&|g| g.recall_core_in_float),
-            0.92,
+            0.95,
         ),
         (
             "superpixels, chain, boundary recall float in core",
             least(&|g| g.recall_float_in_core),
-            0.92,
+            0.95,
         ),
-        ("superpixels, chain, ASA core", least(&|g| g.asa_core), 0.90),
+        ("superpixels, chain, ASA core", least(&|g| g.asa_core), 0.95),
         (
             "superpixels, chain, ASA float",
             least(&|g| g.asa_float),
-            0.90,
+            0.95,
         ),
         (
             "superpixels alone, boundary recall",
             least(&|g| g.iso_sp_recall),
-            0.93,
+            0.98,
         ),
-        ("superpixels alone, ASA", least(&|g| g.iso_sp_asa), 0.92),
+        ("superpixels alone, ASA", least(&|g| g.iso_sp_asa), 0.975),
         (
             "pooled B^f, chain, float top-100 matched",
             share(&|g| g.pooled_props),
@@ -570,22 +600,41 @@ fn float_chain_matches_the_core() {
         (
             "layer proposals alone, float top-100 matched",
             share(&|g| g.iso_props),
-            0.75,
+            0.95,
         ),
     ];
+    // Every figure is printed before any is asserted.
+    let mut failed = Vec::new();
     for (name, v, bound) in chain {
         eprintln!("{name:>52}: {v:.3e} (bound {bound:.1e})");
-        assert!(v <= bound, "{name}: {v} > {bound}");
+        if v > bound {
+            failed.push(format!("{name}: {v} > {bound}"));
+        }
     }
     for (name, v, bound) in floors {
         eprintln!("{name:>52}: {v:.4} (bound {bound})");
-        assert!(v >= bound, "{name}: {v} < {bound}");
+        if v < bound {
+            failed.push(format!("{name}: {v} < {bound}"));
+        }
     }
+    let total = |f: &dyn Fn(&Figures) -> (usize, usize)| {
+        fig.iter()
+            .map(|g| f(g))
+            .fold((0, 0), |s, x| (s.0 + x.0, s.1 + x.1))
+    };
+    eprintln!(
+        "ranked boxes core/float {:?}, strong (map-summed) core/float {:?}",
+        total(&|g| g.ranked),
+        total(&|g| g.strong)
+    );
+    assert!(failed.is_empty(), "{failed:#?}");
     // The target is every headline metric within 0.005; on this tiny bundle it does
-    // not hold (measured 0.149 on the best F1, 0.096 on TPR at 0.5 % FPR, AP 0.002 vs 0.044):
-    // the superpixels diverge by themselves (above) and the few proposals per frame then
-    // differ, which moves the probability maps' in-box band. Asserted at the measured bound.
-    assert!(worst <= 0.2, "largest headline difference {worst}");
+    // not hold (measured 0.0292 on TPR at 1 % FPR, 0.0263 at 1.5 %, AP 0.0006; 12 instances,
+    // none recalled by either chain, so the instance metrics are 0 on both sides): the
+    // superpixels diverge by themselves (above), the few strong boxes per frame then differ
+    // (30 core, 29 float over the frames), which moves the probability maps' in-box band.
+    // Asserted at the measured bound.
+    assert!(worst <= 0.035, "largest headline difference {worst}");
 }
 
 /// The baseline bundle (plain edges: O_k = Ê_k, no superpixels or classifier) with the
@@ -631,19 +680,21 @@ fn plain_edges_release_fusion_and_scaled_layers() {
     for g in &fig {
         assert_eq!(g.occlusion, g.fused, "plain edges: O_k is the fused map");
     }
-    // Measured: 1.6e-5 (bilinear halves rounding the other way at shift ±1), edges 3.3e-4 /
-    // 0.016, fused 7.6e-4 / 0.015, frame map 2.6e-4, score 2.0e-3, probability 1.0e-5.
-    assert!(most(&|g| g.image_px_differ) <= 1e-4);
-    assert!(most(&|g| g.edges.0) <= 6e-4 && most(&|g| g.edges.1) <= 0.025);
-    assert!(most(&|g| g.fused.0) <= 1.5e-3 && most(&|g| g.fused.1) <= 0.03);
-    assert!(most(&|g| g.frame_occ.0) <= 6e-4);
-    assert!(most(&|g| g.score_chain.0) <= 0.01);
-    assert!(most(&|g| g.prob.0) <= 1e-4);
+    // Measured: 1.56e-5 (bilinear halves rounding the other way at shift ±1), edges 3.28e-4 /
+    // 0.0162, fused 7.57e-4 / 0.0150, frame map 2.55e-4, score 1.96e-3, probability 1.92e-5
+    // (mean abs; the background is the smoothed frame map, nonzero almost everywhere, so the
+    // core's floored background band differs by up to 2 LSB on most pixels).
+    assert!(most(&|g| g.image_px_differ) <= 2e-5);
+    assert!(most(&|g| g.edges.0) <= 4e-4 && most(&|g| g.edges.1) <= 0.02);
+    assert!(most(&|g| g.fused.0) <= 9e-4 && most(&|g| g.fused.1) <= 0.018);
+    assert!(most(&|g| g.frame_occ.0) <= 3e-4);
+    assert!(most(&|g| g.score_chain.0) <= 2.5e-3);
+    assert!(most(&|g| g.prob.0) <= 2.5e-5);
     // Weak: on the dense plain edge maps the float edge-box search keeps other boxes than the
     // core's (measured 0.238 of the float top-100 matched at IoU >= 0.9 along the chain, 0.359
     // even on the core's own map).
-    assert!(share(&|g| g.pooled_props) >= 0.15);
-    assert!(share(&|g| g.iso_props) >= 0.25);
-    // Measured 0.0119 (TPR at low FPR; 2 instances, none recalled by either chain).
-    assert!(worst <= 0.03, "largest headline difference {worst}");
+    assert!(share(&|g| g.pooled_props) >= 0.2);
+    assert!(share(&|g| g.iso_props) >= 0.3);
+    // Measured 0.0144 (TPR at 0.5 % FPR; 2 instances, none recalled by either chain).
+    assert!(worst <= 0.018, "largest headline difference {worst}");
 }

@@ -5,13 +5,16 @@
 //! (its rectangle cropped and resampled bilinearly, rounded to 8 bits as the core's); its own
 //! edges E_k ([`super::edges::detect_float`], unthinned, clamped to [0, 1] as the core's Q0.16
 //! saturates); the fusion ([`super::fusion`], far to near or, in the release's mode, every
-//! layer reading its crop of the full sum); superpixels, atomic edges, occlusion features, the
-//! linear classifier's score, the occlusion map O_k normalised by its maximum (or O_k = Ê_k
-//! with `plain_edges`); the frame occlusion map as the pixel-wise maximum of the layers' maps
-//! resampled to frame pixels; edge-box proposals per layer (orientation from
-//! [`super::edges::orientation`]) pooled far to near into B^f; the 20 proposal features on the
-//! frame map, the forest's score, ranking and the probability map with the frame occlusion map
-//! as background.
+//! layer reading its crop of the full sum); superpixels (per layer [`superpixel_count`]
+//! regions asked for), atomic edges, occlusion features, the linear classifier's score, the
+//! occlusion map O_k ([`occlusion_of_scores`]: the release's blend `O² + (1 − O)·U` or the
+//! product `s · E`, normalised by its maximum; O_k = Ê_k with `plain_edges`); the frame
+//! occlusion map as the pixel-wise maximum of the layers' maps resampled to frame pixels;
+//! edge-box proposals per layer (orientation from [`super::edges::orientation`]) pooled far to
+//! near into B^f; the 20 proposal features on the frame map, the forest's score; every box
+//! ranked (min score 0, NMS, at most `max_kept`); the probability map of the leading boxes
+//! scoring above `min_score` ("strong") with the background [`background`] (the frame
+//! occlusion map smoothed by a triangle filter and normalised to a maximum of 1).
 //!
 //! Units: every map is real-valued with 1 standing for the core's 65535 (edge strengths for
 //! the core's 65536; the difference, 2^−16, is far below every error measured). The stages
@@ -26,6 +29,7 @@
 //! leaves `value / 65536` ([`forest_of_model`]). Capacities are the core's
 //! ([`DetectorConfig`]): atomic edges per layer, proposals per layer and pooled.
 
+use super::channels::triangle;
 use super::edges::{self, Plane};
 use super::fusion::FloatFusion;
 use super::occlusion::{self as occ, LinearScore, OcclusionInput};
@@ -38,7 +42,7 @@ use crate::train::regressor::{Node, TrainedForest};
 use anyhow::{bail, ensure, Result};
 use tod_core::atomic_edges::AtomicEdge;
 use tod_core::config::FusionMode;
-use tod_core::detector::{DetectorConfig, Models};
+use tod_core::detector::{DetectorConfig, Models, OcclusionBlend};
 use tod_core::layers::LayerFrame;
 use tod_core::occlusion::{OcclusionModel, FEATURES};
 use tod_core::proposal_features::PROPOSAL_FEATURES;
@@ -162,7 +166,8 @@ pub struct FloatLayer {
     pub occ_features: Vec<[f64; FEATURES]>,
     /// Classifier score per atomic edge, [0, 1].
     pub edge_scores: Vec<f64>,
-    /// Occlusion map O_k, [0, 1], maximum 1 (Ê_k with `plain_edges`).
+    /// Occlusion map O_k, [0, 1], maximum 1 (Ê_k with `plain_edges`); see
+    /// [`occlusion_of_scores`].
     pub occlusion: Plane,
     /// The layer's proposals, frame coordinates, best first (empty when boxes were given).
     pub proposals: Vec<FloatBox>,
@@ -179,6 +184,8 @@ pub struct FloatDetection {
     pub layers: Vec<FloatLayer>,
     /// Frame occlusion map (maximum over layers), [0, 1], `width · height`.
     pub frame_occlusion: Vec<f64>,
+    /// The probability map's background ([`background`] of the frame occlusion map), [0, 1].
+    pub background: Vec<f64>,
     /// The scored boxes: pooled B^f (edge-box score as Q16.16) or the given ones.
     pub boxes: Vec<Proposal>,
     /// Proposals that did not fit the pool.
@@ -187,8 +194,11 @@ pub struct FloatDetection {
     pub features: Vec<[f64; PROPOSAL_FEATURES]>,
     /// Their forest scores, [0, 1].
     pub scores: Vec<f64>,
-    /// Ranked detections, best first.
+    /// Ranked detections, best first: every box scoring above 0 that survived the NMS, up to
+    /// `max_kept`.
     pub ranked: Vec<RankedBox>,
+    /// The leading ranked boxes scoring above `min_score`: the ones the probability map sums.
+    pub strong: usize,
     /// Probability per frame pixel, [0, 1].
     pub prob: Vec<f64>,
 }
@@ -202,6 +212,83 @@ pub fn prob_params(cfg: &DetectorConfig) -> ProbParams {
         max_kept: p.max_kept,
         ceiling: f64::from(p.background_ceiling) / 65535.0,
     }
+}
+
+/// Target superpixel count of an `n`-pixel layer, as the core's detector asks for it:
+/// `n / superpixel_area` clamped to [64, max(64, min(3/4 · max_regions, 65535))].
+pub fn superpixel_count(cfg: &DetectorConfig, n: usize) -> u16 {
+    let cap = (cfg.max_regions * 3 / 4).min(u16::MAX as usize);
+    (n / cfg.superpixel_area.max(1)).clamp(64, cap.max(64)) as u16
+}
+
+/// A map scaled so that its maximum is 1 (an all-zero map stays zero).
+fn normalise_max(v: &mut [f64]) {
+    let max = v.iter().copied().fold(0.0, f64::max);
+    if max > 0.0 {
+        for x in v.iter_mut() {
+            *x /= max;
+        }
+    }
+}
+
+/// A layer's occlusion map O_k in [0, 1] (maximum 1, all 0 without edges) from the fused map
+/// `fused` (u16 Q0.16, as the stages read it), the atomic-edge ids (0 none, else 1 + index)
+/// and the classifier's per-edge scores in [0, 1]. [`OcclusionBlend::Release`]: O = the edge's
+/// score on its pixels, U = fused / 65536 on boundary pixels (0 elsewhere), `O² + (1 − O)·U`;
+/// [`OcclusionBlend::Product`]: `s · E`; either divided by its maximum.
+pub fn occlusion_of_scores(
+    blend: OcclusionBlend,
+    fused: &[u16],
+    edge_id: &[u16],
+    scores: &[f64],
+) -> Vec<f64> {
+    let mut o = match blend {
+        OcclusionBlend::Product => occ::occlusion_map(fused, edge_id, scores),
+        OcclusionBlend::Release => fused
+            .iter()
+            .zip(edge_id)
+            .map(
+                |(&e, &id)| match usize::from(id).checked_sub(1).and_then(|k| scores.get(k)) {
+                    Some(&s) => s * s + (1.0 - s) * f64::from(e) / 65536.0,
+                    None => 0.0,
+                },
+            )
+            .collect(),
+    };
+    normalise_max(&mut o);
+    o
+}
+
+/// The probability map's background: the frame occlusion map (`w · h`, [0, 1]) smoothed by
+/// the triangle filter of radius `radius` (border replicated; 0 = unchanged) and divided by
+/// its maximum.
+pub fn background(frame_occ: &[f64], w: usize, h: usize, radius: usize) -> Vec<f64> {
+    let mut b = if radius == 0 {
+        frame_occ.to_vec()
+    } else {
+        triangle(frame_occ, w, h, radius)
+    };
+    normalise_max(&mut b);
+    b
+}
+
+/// Ranks every box (score above 0, NMS, at most `max_kept`) and returns the ranked boxes and
+/// how many of the leading ones score above `min_score` (those the probability map sums).
+pub fn rank_all(
+    params: &ProbParams,
+    boxes: &[Proposal],
+    scores: &[f64],
+) -> (Vec<RankedBox>, usize) {
+    let all = ProbParams {
+        min_score: 0.0,
+        ..*params
+    };
+    let ranked = prob_map::rank(&all, boxes, scores);
+    let strong = ranked
+        .iter()
+        .take_while(|b| b.score > params.min_score)
+        .count();
+    (ranked, strong)
 }
 
 /// A layer's working image: its rectangle of `rgb` (`width` pixels per row) resampled
@@ -307,7 +394,11 @@ impl Run<'_> {
                 bail!("no occlusion classifier");
             };
             let fused = to_q16(&l.fused.v);
-            let (regions, labels) = segment_float(&self.cfg.superpixels, &l.rgb, &fused, ww, wh);
+            let sp = tod_core::superpixels::SuperpixelConfig {
+                k: superpixel_count(self.cfg, ww * wh),
+                ..self.cfg.superpixels
+            };
+            let (regions, labels) = segment_float(&sp, &l.rgb, &fused, ww, wh);
             ensure!(
                 regions <= self.cfg.max_regions,
                 "layer {k}: {regions} superpixels, capacity {}",
@@ -326,13 +417,7 @@ impl Run<'_> {
                 table: &table,
             })?;
             let scores: Vec<f64> = feats.iter().map(|f| model.score(f)).collect();
-            let mut o = occ::occlusion_map(&fused, &edge_id, &scores);
-            let max = o.iter().copied().fold(0.0, f64::max);
-            if max > 0.0 {
-                for v in o.iter_mut() {
-                    *v /= max;
-                }
-            }
+            let o = occlusion_of_scores(self.cfg.occlusion_blend, &fused, &edge_id, &scores);
             l.regions = regions;
             l.labels = labels;
             l.edge_id = edge_id;
@@ -444,18 +529,21 @@ pub fn detect_float_with(
         .map(|f| regressor::predict(&float.regressor, f))
         .collect();
     let params = prob_params(cfg);
-    let ranked = prob_map::rank(&params, &boxes, &scores);
-    let prob = prob_map::probability_map(&params, &ranked, Some(&run.frame_occ), w, h);
+    let (ranked, strong) = rank_all(&params, &boxes, &scores);
+    let background = background(&run.frame_occ, w, h, cfg.background_radius);
+    let prob = prob_map::probability_map(&params, &ranked[..strong], Some(&background), w, h);
     Ok(FloatDetection {
         width: w,
         height: h,
         layers: run.layers.into_iter().flatten().collect(),
         frame_occlusion: run.frame_occ,
+        background,
         boxes,
         proposal_overflow: run.overflow,
         features,
         scores,
         ranked,
+        strong,
         prob,
     })
 }
@@ -511,6 +599,7 @@ pub fn detect_image_float(
     report.proposal_overflow = d.proposal_overflow;
     report.proposals = d.boxes.len();
     report.detections = d.ranked.len();
+    report.strong = d.strong;
     let boxes = d
         .ranked
         .iter()
