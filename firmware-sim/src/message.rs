@@ -1,5 +1,5 @@
 //! The detection message the frame loop publishes once per frame, and the flat-road distance
-//! estimate it carries.
+//! estimate it carries (from the bundle's camera, `tod_core::config::Camera`).
 //!
 //! Wire format (little-endian, `12 + 14 · count + 4` bytes; `docs/firmware.md` has the table):
 //!
@@ -10,7 +10,7 @@
 //! | 6 | u16 | frame height (px) |
 //! | 8 | u8 | detection count `count` (≤ [`MAX_DETECTIONS`]) |
 //! | 9 | u8 | flags: bit 0 detections overflowed, bit 1 proposals overflowed, bit 2 atomic edges overflowed, bit 3 detector error |
-//! | 10 | u16 | edge pixels of the thinned map ≥ [`EDGE_COUNT_THRESHOLD`], saturating |
+//! | 10 | u16 | proposals the regressor scored this frame (pooled over the layers), saturating |
 //! | 12 + 14 i | u16 × 4 | box i: x, y, w, h (px, frame coordinates), ranked by score, best first |
 //! | 20 + 14 i | u32 | box i: score, Q16.16 |
 //! | 24 + 14 i | u16 | box i: distance in cm from the bottom row (0xFFFF: at or above the horizon) |
@@ -19,6 +19,7 @@
 #![forbid(unsafe_code)]
 
 use heapless::Vec;
+use tod_core::config::Camera;
 use tod_core::crc32::crc32;
 use tod_core::Rect;
 
@@ -34,51 +35,16 @@ pub const FLAG_PROPOSALS_OVERFLOW: u8 = 2;
 pub const FLAG_ATOMIC_EDGES_OVERFLOW: u8 = 4;
 /// Flag: the detector returned an error for this frame (no boxes).
 pub const FLAG_DETECTOR_ERROR: u8 = 8;
-/// Thinned edge strength (Q0.16) at which a pixel counts as an edge pixel: 0.25.
-pub const EDGE_COUNT_THRESHOLD: u16 = 16384;
 /// Distance value of a box whose bottom row is at or above the horizon.
 pub const DISTANCE_UNKNOWN: u16 = 0xFFFF;
 
-/// A pinhole camera over a flat road. Lengths are integers so that the estimate is the same
-/// bit for bit on every target.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct CameraModel {
-    /// Focal length in pixels at a 2048 px wide frame (scales with the width).
-    pub focal_px_at_2048: u32,
-    /// Camera height above the road, millimetres.
-    pub height_mm: u32,
-    /// Horizon row at a 1024 px tall frame (scales with the height).
-    pub horizon_row_at_1024: u32,
-}
-
-/// The synthetic camera (`configs/synth-default.toml`, the Lost and Found rig): f = 2260 px at
-/// 2048 px width, 1.2 m above the road, horizon at row 400 of 1024.
-pub const SYNTH_CAMERA: CameraModel = CameraModel {
-    focal_px_at_2048: 2260,
-    height_mm: 1200,
-    horizon_row_at_1024: 400,
-};
-
-impl CameraModel {
-    /// Distance in centimetres to the road point seen at the centre of pixel row `row` of a
-    /// `width` x `height` frame: `d = f · h / (row + 1/2 − horizon)`, rounded to nearest and
-    /// saturating at 65534 cm; [`DISTANCE_UNKNOWN`] at or above the horizon.
-    pub fn distance_cm(&self, row: u32, width: u32, height: u32) -> u16 {
-        // In units of 1 / (2 · 1024) px so that every term is an integer:
-        // row + 1/2 → (2 row + 1) · 1024, horizon → 2 · horizon_1024 · height.
-        let row_u = (2 * u64::from(row) + 1) * 1024;
-        let hor_u = 2 * u64::from(self.horizon_row_at_1024) * u64::from(height);
-        if row_u <= hor_u {
-            return DISTANCE_UNKNOWN;
-        }
-        // f = focal · width / 2048 px; d_cm = f · h_mm / 10 / (row − horizon).
-        let num = u64::from(self.focal_px_at_2048)
-            * u64::from(width)
-            * u64::from(self.height_mm)
-            * 2
-            * 1024;
-        let den = 2048 * 10 * (row_u - hor_u);
-        ((num + den / 2) / den).min(u64::from(DISTANCE_UNKNOWN - 1)) as u16
+/// Distance in centimetres of a box whose bottom edge is frame row `bottom` (its last row +
+/// 1), from the bundle's flat-road camera ([`Camera::distance_mm`]): millimetres / 10 rounded
+/// to nearest, saturating at 65534 cm; [`DISTANCE_UNKNOWN`] at or above the horizon.
+pub fn distance_cm(camera: &Camera, bottom: u32) -> u16 {
+    match camera.distance_mm(bottom) {
+        None => DISTANCE_UNKNOWN,
+        Some(mm) => ((u64::from(mm) + 5) / 10).min(u64::from(DISTANCE_UNKNOWN - 1)) as u16,
     }
 }
 
@@ -87,9 +53,9 @@ impl CameraModel {
 pub struct Detection {
     /// Box in frame pixels.
     pub rect: Rect,
-    /// Score, Q16.16.
+    /// Score, Q16.16 (the regressor's Q0.16 score, same scale).
     pub score: u32,
-    /// Distance estimate in cm ([`CameraModel::distance_cm`] of the box's bottom row).
+    /// Distance estimate in cm ([`distance_cm`] of the box's bottom edge).
     pub distance_cm: u16,
 }
 
@@ -104,8 +70,8 @@ pub struct DetectionMessage {
     pub height: u16,
     /// `FLAG_*` bits.
     pub flags: u8,
-    /// Edge pixels of the thinned map at or above [`EDGE_COUNT_THRESHOLD`] (saturating).
-    pub edge_pixels: u16,
+    /// Proposals the regressor scored (saturating).
+    pub proposals: u16,
     /// Detections, best score first.
     pub detections: Vec<Detection, MAX_DETECTIONS>,
 }
@@ -140,7 +106,7 @@ impl DetectionMessage {
         buf[6..8].copy_from_slice(&self.height.to_le_bytes());
         buf[8] = self.detections.len() as u8;
         buf[9] = self.flags;
-        buf[10..12].copy_from_slice(&self.edge_pixels.to_le_bytes());
+        buf[10..12].copy_from_slice(&self.proposals.to_le_bytes());
         for (i, d) in self.detections.iter().enumerate() {
             let b = &mut buf[12 + 14 * i..26 + 14 * i];
             let clamp = |v: u32| v.min(u32::from(u16::MAX)) as u16;
@@ -162,18 +128,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn distance_on_the_synthetic_camera() {
-        let c = SYNTH_CAMERA;
-        // Row 600 of 1024 at 2048: 2260 · 1.2 / 200.5 = 13.526 m.
-        assert_eq!(c.distance_cm(600, 2048, 1024), 1353);
-        // Horizon row 400 → 399.5 is above... row 400 centre is 400.5: 2712 / 0.5 = 5424 m,
-        // saturated.
-        assert_eq!(c.distance_cm(400, 2048, 1024), 65534);
-        assert_eq!(c.distance_cm(399, 2048, 1024), DISTANCE_UNKNOWN);
-        assert_eq!(c.distance_cm(0, 2048, 1024), DISTANCE_UNKNOWN);
-        // Same geometry at 1/16 scale (128 x 64): row 37 centre 37.5, horizon 25 → 12.5 px;
-        // f = 141.25 px: 141.25 · 1.2 / 12.5 = 13.56 m.
-        assert_eq!(c.distance_cm(37, 128, 64), 1356);
+    fn distance_from_the_bundle_camera() {
+        // f = 2260 px, h = 1.2 m, horizon at row 400: bottom edge at row 600 is 200 rows
+        // below, 2260 · 1.2 / 200 = 13.56 m.
+        let c = Camera {
+            focal_q16: 2260 << 16,
+            height_mm: 1200,
+            horizon_q16: 400 << 16,
+        };
+        assert_eq!(distance_cm(&c, 600), 1356);
+        // Row 401, one row below: 2712 m, saturated.
+        assert_eq!(distance_cm(&c, 401), 65534);
+        assert_eq!(distance_cm(&c, 400), DISTANCE_UNKNOWN);
+        assert_eq!(distance_cm(&c, 0), DISTANCE_UNKNOWN);
+        // Rounding: 2712000 / 7 = 387428.57 mm → 38743 cm.
+        assert_eq!(distance_cm(&c, 407), 38743);
     }
 
     #[test]
@@ -200,7 +169,7 @@ mod tests {
             width: 160,
             height: 120,
             flags: FLAG_PROPOSALS_OVERFLOW,
-            edge_pixels: 7,
+            proposals: 7,
             ..Default::default()
         };
         m.push_ranked(Detection {

@@ -1,12 +1,14 @@
 //! The display output: an RGB framebuffer drawn with embedded-graphics.
 //!
-//! Takes the camera frame (RGB `[u8; 3]`), a heat map (`u16` Q0.16, frame size: today the
-//! edge map, later the obstacle probability map) and the [`DetectionMessage`]; gives the
-//! overlay in a caller-owned framebuffer of `[u8; 3]` RGB888 pixels, frame size, row-major.
+//! Takes the camera frame (RGB `[u8; 3]`), a heat map (`u16` Q0.16, frame size: the
+//! detector's obstacle probability map) and the [`DetectionMessage`]; gives the overlay in a
+//! caller-owned framebuffer of `[u8; 3]` RGB888 pixels, frame size, row-major.
 //!
-//! Layers, in drawing order: the frame at half brightness in grey, the heat map where it is
-//! non-zero (black → red → yellow → white ramp), each box as a 1-px rectangle coloured by score
-//! (green at 0 → red at ≥ 1.0), then a status line with the frame id and counts. Everything
+//! Layers, in drawing order: the frame at half brightness in grey with the heat map's colour
+//! (black → red → yellow → white ramp) laid over it as a per-channel maximum (so the low
+//! background band of the map leaves the grey frame visible and in-box values light up), each
+//! box of the message as a 1-px rectangle coloured by score (green at 0 → red at ≥ 1.0), then
+//! a status line with the frame id and counts. Everything
 //! drawn so far is integer work and identical on every target ([`draw`]); the latency line,
 //! which differs per run, is drawn afterwards by [`draw_latency`].
 
@@ -129,13 +131,11 @@ pub fn draw(
     for (y, (frow, hrow)) in frame.rows().zip(heat_map.rows()).enumerate() {
         let out = &mut fb.pixels[y * w..(y + 1) * w];
         for ((o, p), &e) in out.iter_mut().zip(frow).zip(hrow) {
-            *o = if e > 0 {
-                heat(e)
-            } else {
-                // Rec. 601 luma in integers, halved.
-                let l = (77 * u32::from(p[0]) + 150 * u32::from(p[1]) + 29 * u32::from(p[2])) >> 9;
-                [l as u8; 3]
-            };
+            // Rec. 601 luma in integers, halved.
+            let l =
+                ((77 * u32::from(p[0]) + 150 * u32::from(p[1]) + 29 * u32::from(p[2])) >> 9) as u8;
+            let c = heat(e);
+            *o = [c[0].max(l), c[1].max(l), c[2].max(l)];
         }
     }
     for d in &msg.detections {
@@ -150,10 +150,10 @@ pub fn draw(
     let mut line: heapless::String<64> = heapless::String::new();
     let _ = write!(
         line,
-        "#{} boxes {} edges {}{}",
+        "#{} boxes {} props {}{}",
         msg.frame_id,
         msg.detections.len(),
-        msg.edge_pixels,
+        msg.proposals,
         if msg.flags != 0 { " !" } else { "" }
     );
     let style = MonoTextStyle::new(font_for(w), Rgb888::WHITE);

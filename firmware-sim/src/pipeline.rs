@@ -1,76 +1,79 @@
-//! The detector call of the frame loop, split into named stages so that every stage's output
-//! can be hashed (the golden vectors) and timed.
+//! The golden hashes and times of the detector's stages: an observer for
+//! [`tod_core::detector::detect`] that hashes every intermediate result it is shown.
 //!
-//! Takes an RGB frame (`[u8; 3]` per pixel, row-major), the parsed edge forest and the edge
-//! configuration; gives the edge map before thinning and the thinned edge map (both **u16
-//! Q0.16**, `width · height`), borrowed from the caller's scratch, plus one [`StageRecord`]
-//! (CRC-32 of the output bytes, start and end time) per [`Stage`].
-//!
-//! Today the chain is the structured edge forest of spec §2.4, written out step by step with
-//! the core's public stage functions, in the same order and with the same buffers as
-//! [`tod_core::edge_forest::detect::detect`] (single scale; a test checks the thinned map equals
-//! `detect`'s output bit for bit). When the whole detector lands in `tod_core::detector`, its
-//! stages (layers, fusion, superpixels, occlusion edges, proposals, regressor, probability map)
-//! join the [`Stage`] list here and [`run`] stays the one place that calls the core.
+//! Takes each [`Stage`] the detector reports (layer images RGB `[u8; 3]`; edge, fused,
+//! occlusion and probability maps **u16 Q0.16**; superpixel labels and atomic-edge ids `u16`;
+//! the atomic-edge table; occlusion features `[i32; 20]`; proposals with **Q16.16** scores;
+//! proposal features `[i32; 20]`; regressor scores **u16 Q0.16**; ranked boxes) and gives one
+//! [`StageRecord`] per stage: which stage, which layer, the CRC-32 (IEEE, as
+//! `tod_core::crc32`) of its bytes in little-endian order, and the clock ticks since the
+//! previous stage was shown (the stage's compute time, hashing excluded). What each hash
+//! covers is listed at [`StageKind`].
 
 #![forbid(unsafe_code)]
 
-use tod_core::arena::{bytes_for, Arena};
-use tod_core::edge_forest::detect::{self as ed, EdgeConfig};
-use tod_core::edge_forest::model::EdgeForestModel;
-use tod_core::edge_forest::{nms, orient, pad};
-use tod_core::{channels, crc32::crc32, triangle, Error, ImageView};
+use core::fmt;
+use heapless::Vec;
+use tod_core::detector::Stage;
+use tod_core::layers::MAX_LAYERS;
+use tod_core::ImageView;
 
 #[cfg(target_endian = "big")]
 compile_error!("golden hashes are taken over little-endian buffers");
 
-/// The stages of the frame, in order. Hashes are CRC-32 (`tod_core::crc32`) over the stage's
-/// output buffer as little-endian bytes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Stage {
-    /// Symmetric padding: RGB `[u8; 3]`, `padded_size` (hash over the padded frame).
-    Pad,
-    /// Colour smoothed for sharpening: 3 planes `u16` Q8.8 (empty when sharpen = 0).
-    Colour,
-    /// The 13 edge channels, regular then self-similarity copy, `u16` (formats in
-    /// `tod_core::channels`).
-    Channels,
-    /// Edge votes: `u16` integer counts on the vote grid.
-    Votes,
-    /// Normalised and cropped edge strength: `u16` Q1.15.
-    Normalised,
-    /// Smoothed edge map: `u16` Q0.16 (the heat map of the overlay).
-    EdgeMap,
-    /// Edge orientation: `u16` in π/65536 units.
-    Orientation,
-    /// Thinned edge map (non-maximum suppression): `u16` Q0.16, `detect`'s output.
-    Thinned,
+/// Stages a frame can report: 8 per layer and 5 frame-level ones.
+pub const MAX_STAGES: usize = 8 * MAX_LAYERS + 5;
+
+/// Which intermediate result a record hashes (in the order the detector shows them).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum StageKind {
+    /// A layer's working image: its rectangle (x, y, w, h as u32, shift as i8), then the RGB
+    /// pixels row by row.
+    #[default]
+    LayerImage,
+    /// A layer's own edge map E_k, u16 Q0.16.
+    LayerEdges,
+    /// A layer's fused edge map Ê_k, u16 Q0.16.
+    Fused,
+    /// A layer's superpixels: region count (u32), then the u16 labels.
+    Superpixels,
+    /// A layer's atomic edges: the u16 per-pixel ids, then the `AtomicEdge` table.
+    AtomicEdges,
+    /// A layer's occlusion features, `[i32; 20]` per atomic edge.
+    OcclusionFeatures,
+    /// A layer's occlusion edge map O_k, u16 Q0.16.
+    Occlusion,
+    /// A layer's proposals (`Proposal`: x, y, w, h u32, score Q16.16), frame coordinates.
+    LayerProposals,
+    /// The frame's occlusion map (maximum over the layers), u16 Q0.16.
+    FrameOcclusion,
+    /// The pooled proposals, then their `[i32; 20]` features.
+    Features,
+    /// The regressor's score per pooled proposal, u16 Q0.16.
+    Scores,
+    /// The ranked boxes (`ScoredBox`: x, y, w, h u32, score u16 Q0.16, reserved u16).
+    Ranked,
+    /// The probability map, u16 Q0.16.
+    Probability,
 }
 
-/// Every pipeline stage, in execution order.
-pub const STAGES: [Stage; 8] = [
-    Stage::Pad,
-    Stage::Colour,
-    Stage::Channels,
-    Stage::Votes,
-    Stage::Normalised,
-    Stage::EdgeMap,
-    Stage::Orientation,
-    Stage::Thinned,
-];
-
-impl Stage {
-    /// Short name used in logs and golden-hash lines.
+impl StageKind {
+    /// Short name used in logs and golden-hash lines (layer stages get an `l<k>_` prefix).
     pub const fn name(self) -> &'static str {
         match self {
-            Stage::Pad => "pad",
-            Stage::Colour => "colour",
-            Stage::Channels => "channels",
-            Stage::Votes => "votes",
-            Stage::Normalised => "normalised",
-            Stage::EdgeMap => "edge_map",
-            Stage::Orientation => "orientation",
-            Stage::Thinned => "thinned",
+            StageKind::LayerImage => "image",
+            StageKind::LayerEdges => "edges",
+            StageKind::Fused => "fused",
+            StageKind::Superpixels => "superpixels",
+            StageKind::AtomicEdges => "atomic_edges",
+            StageKind::OcclusionFeatures => "occlusion_features",
+            StageKind::Occlusion => "occlusion",
+            StageKind::LayerProposals => "proposals",
+            StageKind::FrameOcclusion => "frame_occlusion",
+            StageKind::Features => "features",
+            StageKind::Scores => "scores",
+            StageKind::Ranked => "ranked",
+            StageKind::Probability => "probability",
         }
     }
 }
@@ -78,17 +81,34 @@ impl Stage {
 /// Hash and timing of one stage.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct StageRecord {
-    /// CRC-32 of the stage's output bytes.
+    /// Which result.
+    pub kind: StageKind,
+    /// Layer index (0 = nearest) of a layer stage.
+    pub layer: Option<u8>,
+    /// CRC-32 of the result's bytes.
     pub crc: u32,
-    /// Clock ticks spent in the stage (see [`Clock`]).
+    /// Clock ticks from the previous stage's report to this one (see [`Clock`]).
     pub ticks: u64,
 }
+
+/// The stage's name, e.g. `l0_edges` or `probability`.
+impl fmt::Display for StageRecord {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.layer {
+            Some(k) => write!(f, "l{k}_{}", self.kind.name()),
+            None => f.write_str(self.kind.name()),
+        }
+    }
+}
+
+/// The records of one frame, in the order the stages ran.
+pub type StageRecords = Vec<StageRecord, MAX_STAGES>;
 
 /// A monotonic time source: host `Instant`, a target's timer, or a counter.
 pub trait Clock {
     /// Current time in ticks.
     fn now(&mut self) -> u64;
-    /// Ticks per second (for printing milliseconds).
+    /// Ticks per second (for printing microseconds).
     fn ticks_per_second(&self) -> u64;
 }
 
@@ -105,146 +125,188 @@ impl Clock for NoClock {
     }
 }
 
-/// The maps a frame leaves in scratch (both **u16 Q0.16**, `width · height`, row-major).
+const fn make_table() -> [u32; 256] {
+    let mut table = [0u32; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u32;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 {
+                0xEDB8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
+            k += 1;
+        }
+        table[i] = c;
+        i += 1;
+    }
+    table
+}
+
+static TABLE: [u32; 256] = make_table();
+
+/// Streaming CRC-32, the same function as `tod_core::crc32::crc32` over the concatenation of
+/// everything fed (the core has only the one-shot form; strided images need pieces).
+#[derive(Clone, Copy, Debug)]
+pub struct Crc(u32);
+
+impl Default for Crc {
+    fn default() -> Self {
+        Self(!0)
+    }
+}
+
+impl Crc {
+    /// Feeds bytes.
+    pub fn bytes(mut self, data: &[u8]) -> Self {
+        for &b in data {
+            self.0 = TABLE[((self.0 ^ u32::from(b)) & 0xFF) as usize] ^ (self.0 >> 8);
+        }
+        self
+    }
+
+    /// Feeds a slice of plain values as their little-endian bytes.
+    pub fn slice<T: bytemuck::Pod>(self, data: &[T]) -> Self {
+        self.bytes(bytemuck::cast_slice(data))
+    }
+
+    /// Feeds an image row by row (the stride's gaps are not hashed).
+    pub fn image<T: bytemuck::Pod>(self, img: ImageView<'_, T>) -> Self {
+        img.rows().fold(self, |c, r| c.slice(r))
+    }
+
+    /// The checksum.
+    pub fn finish(self) -> u32 {
+        !self.0
+    }
+}
+
+/// The record of one stage, without its time.
+pub fn record(stage: &Stage<'_>) -> StageRecord {
+    let c = Crc::default();
+    let (kind, layer, crc) = match *stage {
+        Stage::LayerImage { layer, frame, rgb } => {
+            let r = frame.rect;
+            let c = c
+                .slice(&[r.x, r.y, r.w, r.h])
+                .bytes(&frame.shift.to_le_bytes());
+            (StageKind::LayerImage, Some(layer), c.image(rgb))
+        }
+        Stage::LayerEdges { layer, edges } => (StageKind::LayerEdges, Some(layer), c.image(edges)),
+        Stage::Fused { layer, edges } => (StageKind::Fused, Some(layer), c.image(edges)),
+        Stage::Superpixels {
+            layer,
+            labels,
+            regions,
+        } => {
+            let c = c.bytes(&(regions as u32).to_le_bytes()).image(labels);
+            (StageKind::Superpixels, Some(layer), c)
+        }
+        Stage::AtomicEdges {
+            layer,
+            edge_id,
+            table,
+        } => (
+            StageKind::AtomicEdges,
+            Some(layer),
+            c.image(edge_id).slice(table),
+        ),
+        Stage::OcclusionFeatures { layer, features } => {
+            (StageKind::OcclusionFeatures, Some(layer), c.slice(features))
+        }
+        Stage::Occlusion { layer, map } => (StageKind::Occlusion, Some(layer), c.image(map)),
+        Stage::LayerProposals { layer, boxes } => {
+            (StageKind::LayerProposals, Some(layer), c.slice(boxes))
+        }
+        Stage::FrameOcclusion { map } => (StageKind::FrameOcclusion, None, c.image(map)),
+        Stage::Features { boxes, features } => {
+            (StageKind::Features, None, c.slice(boxes).slice(features))
+        }
+        Stage::Scores { scores } => (StageKind::Scores, None, c.slice(scores)),
+        Stage::Ranked { boxes } => (StageKind::Ranked, None, c.slice(boxes)),
+        Stage::Probability { map } => (StageKind::Probability, None, c.image(map)),
+    };
+    StageRecord {
+        kind,
+        layer: layer.map(|k| k.min(usize::from(u8::MAX)) as u8),
+        crc: crc.finish(),
+        ticks: 0,
+    }
+}
+
+/// The observer state of one frame: records every stage into `records` with its ticks.
 #[derive(Debug)]
-pub struct FrameMaps<'a> {
-    /// Width of the maps (the frame's).
-    pub width: usize,
-    /// Height of the maps.
-    pub height: usize,
-    /// Edge map before thinning.
-    pub edges: &'a [u16],
-    /// Thinned edge map.
-    pub thinned: &'a [u16],
-    /// Bytes of scratch the arena handed out (the reserved high-water mark).
-    pub scratch_used: usize,
+pub struct Recorder<'r, C: Clock> {
+    /// The frame's clock.
+    pub clock: &'r mut C,
+    /// Where the records go (a stage beyond [`MAX_STAGES`] is counted in `dropped`).
+    pub records: &'r mut StageRecords,
+    /// Stages that did not fit `records` (0 unless the detector grows new stages).
+    pub dropped: usize,
+    /// Ticks spent hashing (included in the frame's latency, not in the stages').
+    pub hash_ticks: u64,
+    last: u64,
 }
 
-/// Scratch bytes [`run`] needs for a `width` x `height` frame.
-pub const fn scratch_len(config: &EdgeConfig, width: usize, height: usize) -> usize {
-    let (pw, ph) = pad::padded_size(width, height);
-    let (vw, vh) = ed::vote_size(pw, ph, tod_core::edge_forest::model::MAX_OUT);
-    let n = width * height;
-    let colour = if config.sharpen > 0 {
-        bytes_for::<u16>(3 * pw * ph)
-    } else {
-        0
-    };
-    bytes_for::<[u8; 3]>(pw * ph)
-        + channels::scratch_len(pw, ph)
-        + colour
-        + bytes_for::<u32>(triangle::scratch_len(pw, 1))
-        + bytes_for::<u16>(vw * vh)
-        + 4 * bytes_for::<u16>(n)
-        + bytes_for::<u8>(orient::scratch_len(width, height))
-}
-
-fn hash_u16(v: &[u16]) -> u32 {
-    crc32(bytemuck::cast_slice(v))
-}
-
-/// Runs every [`Stage`] on `rgb` in `scratch` (at least [`scratch_len`] bytes), recording each
-/// stage's hash and ticks into `records` (indexed like [`STAGES`]).
-///
-/// Errors: `ParameterOutOfRange` for the multiscale mode (not staged here) or sharpen > 2,
-/// `BufferTooSmall` for a short scratch, and whatever the core's stages return.
-pub fn run<'a>(
-    model: &EdgeForestModel<'_>,
-    config: &EdgeConfig,
-    rgb: ImageView<'_, [u8; 3]>,
-    scratch: &'a mut [u8],
-    clock: &mut impl Clock,
-    records: &mut [StageRecord; STAGES.len()],
-) -> Result<FrameMaps<'a>, Error> {
-    let (w, h) = (rgb.width(), rgb.height());
-    if config.multiscale || config.sharpen > 2 || ed::too_large(w, h) {
-        return Err(Error::ParameterOutOfRange);
+impl<'r, C: Clock> Recorder<'r, C> {
+    /// A recorder whose first stage's time counts from now.
+    pub fn new(clock: &'r mut C, records: &'r mut StageRecords) -> Self {
+        records.clear();
+        let last = clock.now();
+        Self {
+            clock,
+            records,
+            dropped: 0,
+            hash_ticks: 0,
+            last,
+        }
     }
-    let needed = scratch_len(config, w, h);
-    if scratch.len() < needed {
-        return Err(Error::BufferTooSmall {
-            needed,
-            got: scratch.len(),
-        });
-    }
-    let n = w * h;
-    let (pw, ph) = pad::padded_size(w, h);
-    let (vw, vh) = ed::vote_size(pw, ph, model.out());
-    let mut arena = Arena::new(scratch);
-    let padded: &mut [[u8; 3]] = arena.take(pw * ph)?;
-    let chn_bytes: &'a mut [u8] = arena.take(channels::scratch_len(pw, ph))?;
-    let colour: &mut [u16] = if config.sharpen > 0 {
-        arena.take(3 * pw * ph)?
-    } else {
-        &mut []
-    };
-    let tmp: &mut [u32] = arena.take(triangle::scratch_len(pw, 1))?;
-    let votes: &mut [u16] = arena.take(vw * vh)?;
-    let norm: &mut [u16] = arena.take(n)?;
-    let edges: &'a mut [u16] = arena.take(n)?;
-    let ori: &mut [u16] = arena.take(n)?;
-    let ori_scratch: &mut [u8] = arena.take(orient::scratch_len(w, h))?;
-    let thinned: &'a mut [u16] = arena.take(n)?;
-    let scratch_used = arena.used();
 
-    let mut t = clock.now();
-    let mut mark = |clock: &mut dyn FnMut() -> u64, i: usize, crc: u32| {
-        let now = clock();
-        records[i] = StageRecord {
-            crc,
-            ticks: now.saturating_sub(t),
+    /// Records one stage (the detector's observer calls this).
+    pub fn observe(&mut self, stage: &Stage<'_>) {
+        let t = self.clock.now();
+        let mut r = record(stage);
+        r.ticks = t.saturating_sub(self.last);
+        if self.records.push(r).is_err() {
+            self.dropped += 1;
+        }
+        self.last = self.clock.now();
+        self.hash_ticks += self.last.saturating_sub(t);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streaming_crc_equals_the_core() {
+        let data: [u8; 9] = *b"123456789";
+        assert_eq!(Crc::default().bytes(&data).finish(), 0xCBF4_3926);
+        assert_eq!(
+            Crc::default().bytes(&data[..4]).bytes(&data[4..]).finish(),
+            tod_core::crc32::crc32(&data)
+        );
+        // A strided view hashes only its pixels.
+        let px: [u16; 6] = [1, 2, 99, 3, 4, 99];
+        let v = ImageView::with_stride(&px, 2, 2, 3).unwrap();
+        assert_eq!(
+            Crc::default().image(v).finish(),
+            tod_core::crc32::crc32(bytemuck::cast_slice(&[1u16, 2, 3, 4]))
+        );
+    }
+
+    #[test]
+    fn names_carry_the_layer() {
+        let mut s = heapless::String::<32>::new();
+        let r = StageRecord {
+            kind: StageKind::LayerEdges,
+            layer: Some(2),
+            ..Default::default()
         };
-        t = now;
-    };
-    let mut now = || clock.now();
-
-    pad::pad(rgb, padded)?;
-    mark(&mut now, 0, crc32(bytemuck::cast_slice(&*padded)));
-    let padded = ImageView::new(&*padded, pw, ph)?;
-
-    if config.sharpen > 0 {
-        // As in the core: the channels' scratch is free until the channels run.
-        let plane: &mut [u16] = Arena::new(&mut *chn_bytes).take(pw * ph)?;
-        ed::smooth_rgb(padded, tmp, plane, colour)?;
+        core::fmt::write(&mut s, format_args!("{r}")).unwrap();
+        assert_eq!(s.as_str(), "l2_edges");
     }
-    mark(&mut now, 1, hash_u16(colour));
-
-    let ch = channels::compute(padded, chn_bytes)?;
-    let cn = channels::CHANNELS * ch.width * ch.height;
-    let reg = ch.reg.get(..cn).unwrap_or(ch.reg);
-    let sim = ch.sim.get(..cn).unwrap_or(ch.sim);
-    mark(
-        &mut now,
-        2,
-        tod_core::crc32::crc32_parts(&[bytemuck::cast_slice(reg), bytemuck::cast_slice(sim)]),
-    );
-
-    ed::votes(model, &ch, colour, config.sharpen, votes)?;
-    mark(&mut now, 3, hash_u16(votes));
-
-    let vote_view = ImageView::new(&*votes, vw, vh)?;
-    ed::normalise(model, vote_view, config.sharpen, w, h, norm)?;
-    mark(&mut now, 4, hash_u16(norm));
-
-    ed::finish(ImageView::new(&*norm, w, h)?, tmp, edges)?;
-    mark(&mut now, 5, hash_u16(edges));
-
-    let ev = ImageView::new(&*edges, w, h)?;
-    if config.thin {
-        orient::orientation(ev, ori_scratch, ori)?;
-        mark(&mut now, 6, hash_u16(ori));
-        nms::suppress(ev, ImageView::new(&*ori, w, h)?, &config.nms, thinned)?;
-    } else {
-        mark(&mut now, 6, hash_u16(&[]));
-        thinned.copy_from_slice(edges);
-    }
-    mark(&mut now, 7, hash_u16(thinned));
-
-    Ok(FrameMaps {
-        width: w,
-        height: h,
-        edges,
-        thinned,
-        scratch_used,
-    })
 }

@@ -1,37 +1,24 @@
 //! The frame loop on QEMU's virt board (Cortex-A72, EL1, MMU off): a procedural 2048 x 1024
-//! camera frame through the full edge-forest bundle, once; log and golden-hash lines over
-//! semihosting; exit status 0 on success, 1 on any error or panic.
+//! camera frame through the full detector with the 2048 x 1024 bundle (small edge forest,
+//! four layers), once; log and golden-hash lines over semihosting; exit status 0 on success,
+//! 1 on any error or panic.
 #![no_std]
 #![no_main]
 
 use core::fmt::{self, Write};
 use core::panic::PanicInfo;
-use tod_firmware_sim::firmware;
-use tod_firmware_sim::frame_loop::FrameLoop;
-use tod_firmware_sim::pipeline::Clock;
-use tod_firmware_sim::{scene, DEFAULT_FRAME, SCENE_SEED};
-use tod_firmware_sim::core_crate::edge_forest::detect::EdgeConfig;
-use tod_firmware_sim::core_crate::edge_forest::nms::NmsConfig;
 use tod_firmware_sim::core_crate::ImageView;
+use tod_firmware_sim::firmware;
+use tod_firmware_sim::pipeline::Clock;
+use tod_firmware_sim::{scene, AARCH64_SCRATCH, DEFAULT_FRAME, SCENE_SEED};
 
-/// The full model profile (8 MB; RAM is plentiful here).
-static BUNDLE: &[u8] = include_bytes!("../../../models/edges-bsds.todm");
+/// The bundle trained for 2048 x 1024 (`firmware-sim/models/README.md`).
+static BUNDLE: &[u8] = include_bytes!("../../models/a64-2048x1024.todm");
 
 const W: usize = DEFAULT_FRAME.0 as usize;
 const H: usize = DEFAULT_FRAME.1 as usize;
-const CONFIG: EdgeConfig = EdgeConfig {
-    sharpen: 2,
-    multiscale: false,
-    thin: true,
-    nms: NmsConfig {
-        radius: 1,
-        border: 5,
-        margin: (101, 100),
-    },
-};
-const SCRATCH: usize = FrameLoop::scratch_len(&CONFIG, W, H);
 
-static mut SCRATCH_BUF: [u8; SCRATCH] = [0; SCRATCH];
+static mut SCRATCH_BUF: [u8; AARCH64_SCRATCH] = [0; AARCH64_SCRATCH];
 static mut CAMERA: [[u8; 3]; W * H] = [[0; 3]; W * H];
 static mut FRAMEBUFFER: [[u8; 3]; W * H] = [[0; 3]; W * H];
 
@@ -161,7 +148,16 @@ extern "C" fn rust_main() -> ! {
     let result = ImageView::new(&camera[..], W, H)
         .map_err(firmware::RunError::from)
         .and_then(|frame| {
-            firmware::run(BUNDLE, frame, 1, scratch, fb, &mut out, &mut GenericTimer)
+            firmware::run(
+                BUNDLE,
+                firmware::aarch64_config(),
+                frame,
+                1,
+                scratch,
+                fb,
+                &mut out,
+                &mut GenericTimer,
+            )
         });
     match result {
         Ok(()) => semihosting::exit(true),

@@ -1,6 +1,7 @@
 //! The frame loop on QEMU's mps2-an386 (Cortex-M4F): the embedded 160 x 120 camera frame
-//! through the small edge-forest bundle, twice; log and golden-hash lines over semihosting;
-//! exit status 0 on success, 1 on any error or panic.
+//! through the full detector with the 160 x 120 bundle (small edge forest, one layer),
+//! twice; log and golden-hash lines over semihosting; exit status 0 on success, 1 on any
+//! error or panic.
 #![no_std]
 #![no_main]
 
@@ -8,33 +9,20 @@ use core::fmt::{self, Write};
 use core::panic::PanicInfo;
 use cortex_m_rt::entry;
 use tod_firmware_sim::firmware;
-use tod_firmware_sim::frame_loop::{frame_from_raw, FrameLoop};
+use tod_firmware_sim::frame_loop::frame_from_raw;
 use tod_firmware_sim::pipeline::Clock;
-use tod_firmware_sim::M4_FRAME;
+use tod_firmware_sim::{M4_FRAME, M4_SCRATCH};
 
-/// The small model profile (fits the board's 4 MiB code SSRAM).
-static BUNDLE: &[u8] = include_bytes!("../../../models/edges-bsds-small.todm");
-/// The embedded camera frame: raw RGB, 160 x 120 (`firmware-sim/frames/README.md`).
+/// The bundle trained for this frame size (`firmware-sim/models/README.md`; 944 KB, fits
+/// the board's 4 MiB code SSRAM).
+static BUNDLE: &[u8] = include_bytes!("../../models/m4-160x120.todm");
+/// The embedded camera frame: raw RGB, 160 x 120 (`docs/firmware.md`).
 static FRAME: &[u8] = include_bytes!("../../frames/m4-160x120.rgb");
 
 const W: usize = M4_FRAME.0;
 const H: usize = M4_FRAME.1;
-const SCRATCH: usize = FrameLoop::scratch_len(
-    &tod_firmware_sim::core_crate::edge_forest::detect::EdgeConfig {
-        sharpen: 2,
-        multiscale: false,
-        thin: true,
-        nms: tod_firmware_sim::core_crate::edge_forest::nms::NmsConfig {
-            radius: 1,
-            border: 5,
-            margin: (101, 100),
-        },
-    },
-    W,
-    H,
-);
 
-static mut SCRATCH_BUF: [u8; SCRATCH] = [0; SCRATCH];
+static mut SCRATCH_BUF: [u8; M4_SCRATCH] = [0; M4_SCRATCH];
 static mut FRAMEBUFFER: [[u8; 3]; W * H] = [[0; 3]; W * H];
 
 mod semihosting {
@@ -133,7 +121,18 @@ fn main() -> ! {
     };
     let result = frame_from_raw(FRAME, W, H)
         .map_err(firmware::RunError::from)
-        .and_then(|frame| firmware::run(BUNDLE, frame, 2, scratch, fb, &mut out, &mut HostClock));
+        .and_then(|frame| {
+            firmware::run(
+                BUNDLE,
+                firmware::m4_config(),
+                frame,
+                2,
+                scratch,
+                fb,
+                &mut out,
+                &mut HostClock,
+            )
+        });
     match result {
         Ok(()) => semihosting::exit(true),
         Err(e) => {

@@ -1,8 +1,11 @@
-//! `tod-firmware-sim --frames DIR --out DIR [--model small|full] [--scene WxH] [--raw-out DIR]`
+//! `tod-firmware-sim (--frames DIR | --scene) --out DIR [--model FILE.todm] [--profile m4|aarch64] [--raw-out DIR]`
 //!
-//! The firmware frame loop as a std program: every PNG of `--frames` (sorted by name; or one
-//! procedural `--scene` frame) goes through `FrameLoop::step` on buffers allocated once at
-//! start-up, under a global allocator that aborts on any allocation inside the loop. Writes
+//! The firmware frame loop as a std program: every PNG of `--frames` (sorted by name, each of
+//! the bundle's frame size; or one procedural `--scene` frame of that size) goes through
+//! `FrameLoop::step` on buffers allocated once at start-up, under a global allocator that
+//! aborts on any allocation inside the loop. The bundle is `--model` (default: the Cortex-M4
+//! build's `firmware-sim/models/m4-160x120.todm`, embedded); the detector settings are the
+//! `--profile`'s (default `m4` = `firmware::m4_config`, `aarch64` = the defaults). Writes
 //! `<name>_overlay.png`, `<name>_message.bin` per frame and `frames.log` (one `log` line per
 //! frame: latency, stage times, scratch high-water mark; then the frame's `hash` lines).
 //! `--raw-out DIR` also writes each input frame as raw RGB (how `frames/m4-160x120.rgb` was
@@ -11,35 +14,40 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use tod_firmware_sim::core_crate::bundle::Bundle;
-use tod_firmware_sim::core_crate::edge_forest::model::EdgeForestModel;
+use tod_firmware_sim::core_crate::detector::{DetectorConfig, Models};
 use tod_firmware_sim::core_crate::ImageView;
+use tod_firmware_sim::firmware;
 use tod_firmware_sim::frame_loop::FrameLoop;
 use tod_firmware_sim::host::{self, GuardedAlloc, WallClock};
-use tod_firmware_sim::message::{MAX_MESSAGE_LEN, SYNTH_CAMERA};
+use tod_firmware_sim::message::MAX_MESSAGE_LEN;
 
 #[global_allocator]
 static ALLOC: GuardedAlloc = GuardedAlloc;
 
-static SMALL: &[u8] = include_bytes!("../../../models/edges-bsds-small.todm");
-static FULL: &[u8] = include_bytes!("../../../models/edges-bsds.todm");
+static M4_BUNDLE: &[u8] = include_bytes!("../../models/m4-160x120.todm");
 
 struct Args {
     frames: Option<PathBuf>,
-    scene: Option<(usize, usize)>,
+    scene: bool,
     out: PathBuf,
-    model: &'static [u8],
+    model: Option<PathBuf>,
+    config: DetectorConfig,
     raw_out: Option<PathBuf>,
 }
 
 fn usage() -> String {
-    "usage: tod-firmware-sim (--frames DIR | --scene WxH) --out DIR [--model small|full] [--raw-out DIR]".into()
+    "usage: tod-firmware-sim (--frames DIR | --scene) --out DIR [--model FILE.todm] [--profile m4|aarch64] [--raw-out DIR]".into()
 }
 
 fn parse_args() -> Result<Args, String> {
     let mut a = std::env::args().skip(1);
-    let (mut frames, mut scene, mut out, mut model, mut raw_out) = (None, None, None, FULL, None);
+    let (mut frames, mut scene, mut out, mut model, mut raw_out) = (None, false, None, None, None);
+    let mut config = firmware::m4_config();
     while let Some(k) = a.next() {
+        if k == "--scene" {
+            scene = true;
+            continue;
+        }
         let mut v = || {
             a.next()
                 .ok_or_else(|| format!("{k} needs a value\n{}", usage()))
@@ -48,25 +56,20 @@ fn parse_args() -> Result<Args, String> {
             "--frames" => frames = Some(PathBuf::from(v()?)),
             "--out" => out = Some(PathBuf::from(v()?)),
             "--raw-out" => raw_out = Some(PathBuf::from(v()?)),
-            "--model" => {
-                model = match v()?.as_str() {
-                    "small" => SMALL,
-                    "full" => FULL,
-                    m => return Err(format!("--model {m}: expected small or full")),
+            "--model" => model = Some(PathBuf::from(v()?)),
+            "--profile" => {
+                config = match v()?.as_str() {
+                    "m4" => firmware::m4_config(),
+                    "aarch64" => firmware::aarch64_config(),
+                    p => return Err(format!("--profile {p}: expected m4 or aarch64")),
                 }
-            }
-            "--scene" => {
-                let s = v()?;
-                let (w, h) = s.split_once('x').ok_or("--scene expects WxH")?;
-                let p = |t: &str| t.parse::<usize>().map_err(|e| format!("--scene {s}: {e}"));
-                scene = Some((p(w)?, p(h)?));
             }
             "-h" | "--help" => return Err(usage()),
             _ => return Err(format!("unknown argument {k}\n{}", usage())),
         }
     }
     let out = out.ok_or_else(usage)?;
-    if frames.is_some() == scene.is_some() {
+    if frames.is_some() == scene {
         return Err(usage());
     }
     Ok(Args {
@@ -74,15 +77,26 @@ fn parse_args() -> Result<Args, String> {
         scene,
         out,
         model,
+        config,
         raw_out,
     })
 }
 
 fn run() -> Result<(), String> {
     let args = parse_args()?;
-    // Start-up: list the frames, size every buffer for the largest, parse the model.
+    // Start-up: read and parse the bundle, list the frames, size every buffer.
+    let owned;
+    let (bytes, name): (&[u8], String) = match &args.model {
+        Some(p) => {
+            owned = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
+            (&owned, p.display().to_string())
+        }
+        None => (M4_BUNDLE, "embedded m4-160x120.todm".into()),
+    };
+    let models = Models::from_bundle(bytes).map_err(|e| format!("{name}: {e}"))?;
+    let mut fl = FrameLoop::new(models, args.config);
+    let (w, h) = fl.frame_size();
     let mut inputs: Vec<(String, PathBuf)> = Vec::new();
-    let mut most = (0, 0);
     if let Some(dir) = &args.frames {
         let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let mut paths: Vec<PathBuf> = rd
@@ -91,9 +105,14 @@ fn run() -> Result<(), String> {
             .collect();
         paths.sort();
         for p in paths {
-            let (w, h) =
+            let (pw, ph) =
                 image::image_dimensions(&p).map_err(|e| format!("{}: {e}", p.display()))?;
-            most = (most.0.max(w as usize * h as usize), 0);
+            if (pw as usize, ph as usize) != (w, h) {
+                return Err(format!(
+                    "{}: {pw}x{ph}, but {name} is for {w}x{h} frames",
+                    p.display()
+                ));
+            }
             let stem = p
                 .file_stem()
                 .map_or("frame".into(), |s| s.to_string_lossy().into_owned());
@@ -103,48 +122,28 @@ fn run() -> Result<(), String> {
             return Err(format!("{}: no PNG frames", dir.display()));
         }
     }
-    if let Some((w, h)) = args.scene {
+    if args.scene {
         inputs.push((format!("scene_{w}x{h}"), PathBuf::new()));
-        most = (w * h, 0);
     }
     std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
-    let bundle = Bundle::parse(args.model).map_err(|e| format!("embedded model: {e}"))?;
-    let model =
-        EdgeForestModel::from_bundle(&bundle).map_err(|e| format!("embedded model: {e}"))?;
-    let mut fl = FrameLoop::new(model, SYNTH_CAMERA);
-    // Scratch for the largest frame: scratch_len grows with the pixel count and both sides;
-    // size it for every listed frame.
-    let mut scratch_len = 0;
-    let mut sizes = Vec::new();
-    for (_, p) in &inputs {
-        let (w, h) = match args.scene {
-            Some(s) => s,
-            None => {
-                let (w, h) =
-                    image::image_dimensions(p).map_err(|e| format!("{}: {e}", p.display()))?;
-                (w as usize, h as usize)
-            }
-        };
-        scratch_len = scratch_len.max(FrameLoop::scratch_len(&fl.config, w, h));
-        sizes.push((w, h));
-    }
+    let scratch_len = fl.scratch_len();
     let mut scratch = vec![0u8; scratch_len];
-    let mut camera = vec![[0u8; 3]; most.0];
-    let mut framebuffer = vec![[0u8; 3]; most.0];
+    let mut camera = vec![[0u8; 3]; w * h];
+    let mut framebuffer = vec![[0u8; 3]; w * h];
     let mut message = [0u8; MAX_MESSAGE_LEN];
     let mut clock = WallClock::default();
     let mut log_text = String::new();
     let _ = writeln!(
         log_text,
-        "start scratch_len={scratch_len} frames={}",
+        "start bundle={name} frame={w}x{h} scratch_len={scratch_len} frames={}",
         inputs.len()
     );
 
-    for ((stem, path), &(w, h)) in inputs.iter().zip(&sizes) {
+    for (stem, path) in &inputs {
         // Camera (outside the guard: PNG decoding stands in for the sensor's DMA).
         let n = w * h;
-        if let Some((sw, sh)) = args.scene {
-            tod_firmware_sim::scene::draw(sw, sh, tod_firmware_sim::SCENE_SEED, &mut camera);
+        if args.scene {
+            tod_firmware_sim::scene::draw(w, h, tod_firmware_sim::SCENE_SEED, &mut camera);
         } else {
             let img = image::open(path)
                 .map_err(|e| format!("{}: {e}", path.display()))?
