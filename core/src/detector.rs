@@ -348,7 +348,7 @@ fn stage_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
 /// Scratch bytes [`detect`] needs for the bundle's frame size.
 pub fn scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
     let c = &models.config;
-    let base = c.layers().first().map_or(0, |l| fusion::scratch_elems(l));
+    let base = c.layers().first().map_or(0, fusion::scratch_elems);
     let (_, _, n) = largest_layer(c);
     let e = cfg.max_atomic_edges;
     bytes_for::<u16>(base)
@@ -729,6 +729,8 @@ pub fn detect(
         let tmp = Arena::new(&mut *run.stage)
             .take::<u32>(triangle::scratch_len(w, cfg.background_radius))?;
         triangle::smooth(frame_occ, cfg.background_radius, tmp, background)?;
+        // Spread over the whole background band, so its levels stay distinct.
+        normalise_max(background);
     }
     let background_view = ImageView::new(&*background, w, h)?;
     let boxes: &[Proposal] = match proposals {
