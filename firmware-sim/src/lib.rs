@@ -39,9 +39,10 @@ pub const M4_FRAME: (usize, usize) = (160, 120);
 /// core changes. `tests/tests/firmware_golden.rs` checks it still suffices.
 pub const M4_SCRATCH: usize = 2_048_000;
 
-/// Static scratch of the aarch64 build: `FrameLoop::scratch_len` of its 2048 x 1024 bundle
-/// with [`firmware::aarch64_config`] is 61,430,546 bytes (measured); 64 MiB.
-pub const AARCH64_SCRATCH: usize = 64 << 20;
+/// Static scratch of the aarch64 build: `FrameLoop::scratch_len` of `models/tod-default.todm`
+/// (2048 x 1024, four layers) with [`firmware::aarch64_config`] is 67,469,481 bytes
+/// (measured); 72 MiB.
+pub const AARCH64_SCRATCH: usize = 72 << 20;
 
 /// Seed of the aarch64 build's procedural frame ([`scene::draw`]).
 pub const SCENE_SEED: u32 = 1;

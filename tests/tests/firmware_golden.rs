@@ -17,7 +17,7 @@ use tod_firmware_sim::{scene, AARCH64_SCRATCH, DEFAULT_FRAME, M4_FRAME, M4_SCRAT
 
 const M4_BUNDLE: &str = "firmware-sim/models/m4-160x120.todm";
 const M4_FRAME_FILE: &str = "firmware-sim/frames/m4-160x120.rgb";
-const A64_BUNDLE: &str = "firmware-sim/models/a64-2048x1024.todm";
+const A64_BUNDLE: &str = "models/tod-default.todm";
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")

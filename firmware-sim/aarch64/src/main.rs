@@ -12,8 +12,8 @@ use tod_firmware_sim::firmware;
 use tod_firmware_sim::pipeline::Clock;
 use tod_firmware_sim::{scene, AARCH64_SCRATCH, DEFAULT_FRAME, SCENE_SEED};
 
-/// The bundle trained for 2048 x 1024 (`firmware-sim/models/README.md`).
-static BUNDLE: &[u8] = include_bytes!("../../models/a64-2048x1024.todm");
+/// The shipped default bundle (`models/tod-default.todm`, 2048 x 1024, small edge forest).
+static BUNDLE: &[u8] = include_bytes!("../../../models/tod-default.todm");
 
 const W: usize = DEFAULT_FRAME.0 as usize;
 const H: usize = DEFAULT_FRAME.1 as usize;
