@@ -1,13 +1,16 @@
 //! Speed of the edge-box search (`tod_core::proposals::propose`) on realistic edge maps: the
 //! shipped small forest's thinned edges (`models/edges-bsds-small.todm`) of the real road
-//! frame (1024x512, upscaled to 2048x1024), cropped to a 2048x600 near layer and a 400x150 far layer. Not a test.
+//! frame (1024x512, upscaled to 2048x1024), cropped to a 2048x600 near layer and a 400x150 far
+//! layer without a prior, and to a 1300x600 layer (frame rows 360..960) with a realistic size
+//! prior (one band: centre rows 360..950, H 6..=250, W 6..=500). Not a test.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use tod_core::bundle::Bundle;
 use tod_core::edge_forest::{detect, detect_scratch_len, orient, EdgeConfig, EdgeForestModel};
 use tod_core::layers::LayerFrame;
-use tod_core::proposals::{propose, scratch_len, EdgeBoxConfig, Proposal};
+use tod_core::proposals::prior::encode_into;
+use tod_core::proposals::{propose, scratch_len, EdgeBoxConfig, Proposal, SizeBand, SizePrior};
 use tod_core::{ImageView, Rect};
 
 const MODEL: &str = concat!(
@@ -50,7 +53,28 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("proposals");
     g.sample_size(10);
     let cfg = EdgeBoxConfig::default();
-    for r in [Rect::new(0, 300, 2048, 600), Rect::new(824, 400, 400, 150)] {
+    let band = SizeBand {
+        row_lo: 360,
+        row_hi: 950,
+        h_lo: 6,
+        h_hi: 250,
+        w_lo: 6,
+        w_hi: 500,
+        area_lo: 36,
+        area_hi: 125_000,
+    };
+    let mut prior_bytes = vec![0u8; 28];
+    encode_into(&[band], &mut prior_bytes).expect("prior");
+    let road_prior = SizePrior::parse(&prior_bytes).expect("prior");
+    let only = std::env::var("TOD_BENCH_ONLY").ok();
+    for (r, prior, tag) in [
+        (Rect::new(374, 360, 1300, 600), Some(&road_prior), "prior"),
+        (Rect::new(0, 300, 2048, 600), None, "noprior"),
+        (Rect::new(824, 400, 400, 150), None, "noprior"),
+    ] {
+        if only.as_deref().is_some_and(|o| o != tag) {
+            continue;
+        }
         let (e, o) = layer(&img, r);
         let (w, h) = (r.w as usize, r.h as usize);
         let frame = LayerFrame { rect: r, shift: 0 };
@@ -61,27 +85,41 @@ fn bench(c: &mut Criterion) {
             ImageView::new(&e, w, h).unwrap(),
             ImageView::new(&o, w, h).unwrap(),
             &frame,
-            None,
+            prior,
             &mut scratch,
             &mut out,
         )
         .expect("propose");
+        if let Ok(d) = std::env::var("TOD_BENCH_DUMP") {
+            let txt: String = out[..n.count]
+                .iter()
+                .map(|p| format!("{} {} {} {} {}\n", p.x, p.y, p.w, p.h, p.score))
+                .collect();
+            std::fs::write(format!("{d}-{w}x{h}-{tag}.txt"), txt).expect("dump");
+        }
         eprintln!(
-            "{}x{}: {} boxes, overflow {}, scratch {} bytes",
+            "counters {:?}",
+            tod_core::proposals::edge_boxes::DBG
+                .iter()
+                .map(|a| a.swap(0, std::sync::atomic::Ordering::Relaxed))
+                .collect::<Vec<_>>()
+        );
+        eprintln!(
+            "{}x{} {tag}: {} boxes, overflow {}, scratch {} bytes",
             w,
             h,
             n.count,
             n.overflow,
             scratch.len()
         );
-        g.bench_function(format!("{w}x{h}"), |b| {
+        g.bench_function(format!("{w}x{h}-{tag}"), |b| {
             b.iter(|| {
                 propose(
                     &cfg,
                     ImageView::new(&e, w, h).unwrap(),
                     ImageView::new(&o, w, h).unwrap(),
                     &frame,
-                    None,
+                    prior,
                     &mut scratch,
                     &mut out,
                 )

@@ -56,6 +56,13 @@ use crate::edge_forest::nms::cos_sin;
 use crate::layers::LayerFrame;
 use crate::{Error, ImageView, Rect};
 
+#[allow(missing_docs)]
+pub static DBG: [core::sync::atomic::AtomicU64; 8] = [const { core::sync::atomic::AtomicU64::new(0) }; 8];
+#[allow(missing_docs)]
+pub fn dbg(i: usize, v: u64) {
+    DBG[i].fetch_add(v, core::sync::atomic::Ordering::Relaxed);
+}
+
 /// Largest side of a working image (coordinates are kept in u16).
 pub const MAX_SIDE: usize = 16384;
 
@@ -309,6 +316,11 @@ struct Scorer<'s> {
     w: usize,
     h: usize,
     lab: &'s [u32],
+    /// Per pixel: the column of the first label-run start at or right of it in its row
+    /// (`u32::MAX` if none); a run start is a labelled pixel whose left neighbour differs.
+    nr: &'s [u32],
+    /// Per pixel: the row of the first label-run start at or below it in its column.
+    nd: &'s [u32],
     groups: &'s [Group],
     links: &'s [Link],
     gi: &'s [u64],
@@ -395,33 +407,65 @@ impl Scorer<'_> {
     /// Score of `b`, **Q16.16**.
     fn score(&mut self, b: &B) -> u32 {
         let ub = self.bound(b);
+        self.score_from(b, ub)
+    }
+
+    /// Score of `b` given its bound [`Scorer::bound`], **Q16.16**.
+    fn score_from(&mut self, b: &B, ub: u64) -> u32 {
+        dbg(6, 1);
         if ub == 0 {
             return 0;
         }
+        dbg(4, 2 * (b.x1 - b.x0 + b.y1 - b.y0) as u64);
         let tick = self.next_tick();
         let (mut head, mut len, mut nv) = (0usize, 0usize, 0usize);
-        // Groups with a pixel on the outer ring of the box.
+        // Groups with a pixel on the outer ring of the box: the first pixel of each side, then
+        // the starts of label runs along it (jump tables).
         let (x0, y0, x1, y1) = (b.x0, b.y0, b.x1 - 1, b.y1 - 1);
         let w = self.w;
-        for x in x0..=x1 {
-            for y in [y0, y1] {
+        for y in [y0, y1] {
+            let row = y * w;
+            let mut x = x0;
+            let g = self.lab.get(row + x).copied().unwrap_or(0) as usize;
+            if g != 0 {
+                self.reach(g, 65536, tick, head, &mut len, &mut nv);
+            }
+            while x < x1 {
+                x = self.nr.get(row + x + 1).copied().unwrap_or(u32::MAX) as usize;
+                if x > x1 {
+                    break;
+                }
+                let g = self.lab.get(row + x).copied().unwrap_or(0) as usize;
+                self.reach(g, 65536, tick, head, &mut len, &mut nv);
+            }
+            if y1 == y0 {
+                break;
+            }
+        }
+        if y1 > y0 + 1 {
+            for x in [x0, x1] {
+                let mut y = y0 + 1;
                 let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
                 if g != 0 {
                     self.reach(g, 65536, tick, head, &mut len, &mut nv);
                 }
-            }
-        }
-        for y in y0 + 1..y1 {
-            for x in [x0, x1] {
-                let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
-                if g != 0 {
+                while y + 1 < y1 {
+                    y = self.nd.get((y + 1) * w + x).copied().unwrap_or(u32::MAX) as usize;
+                    if y >= y1 {
+                        break;
+                    }
+                    let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
                     self.reach(g, 65536, tick, head, &mut len, &mut nv);
+                }
+                if x1 == x0 {
+                    break;
                 }
             }
         }
         // Max-product relaxation through groups strictly inside the ring.
         let cap = self.queue.len().max(1);
         while len > 0 {
+            dbg(5, 1);
             let i = self.queue.get(head).copied().unwrap_or(0) as usize;
             head = (head + 1) % cap;
             len -= 1;
@@ -500,6 +544,7 @@ impl Scorer<'_> {
                     if t.x1 > self.w || t.y1 > self.h || t.x1 < t.x0 + 2 || t.y1 < t.y0 + 2 {
                         continue;
                     }
+                    dbg(3, 1);
                     let s = self.score(&t);
                     if s > score {
                         score = s;
@@ -866,6 +911,38 @@ pub fn propose(
         });
     }
 
+    // Run-start jump tables for the ring scans (the raw masses and pixel lists are done with).
+    let nr = rmass;
+    let nd = stack;
+    for y in 0..h {
+        let row = y * w;
+        let mut next = u32::MAX;
+        for x in (0..w).rev() {
+            let p = row + x;
+            let l = lab[p];
+            if l != 0 && (x == 0 || lab[p - 1] != l) {
+                next = x as u32;
+            }
+            nr[p] = next;
+        }
+    }
+    for y in (0..h).rev() {
+        let row = y * w;
+        for x in 0..w {
+            let p = row + x;
+            let l = lab[p];
+            nd[p] = if l != 0 && (y == 0 || lab[p - w] != l) {
+                y as u32
+            } else if y + 1 < h {
+                nd[p + w]
+            } else {
+                u32::MAX
+            };
+        }
+    }
+    nr[n] = u32::MAX;
+    nd[n] = u32::MAX;
+
     // Integral images: group magnitudes at centroids, grouped pixel magnitudes.
     let w1 = w + 1;
     let gi_img: &mut [u64] = arena.take(w1 * (h + 1))?;
@@ -913,6 +990,8 @@ pub fn propose(
         w,
         h,
         lab,
+        nr,
+        nd,
         groups,
         links,
         gi: gi_img,
@@ -985,6 +1064,8 @@ pub fn propose(
                 None => 0,
             };
             let (rs, cs) = (pos_step(bh), pos_step(bw));
+            // Skip a window when its bound `ub` has `ub · 2^16 ≤ min_score · den`, i.e.
+            // `ub ≤ ⌊min_score · den / 2^16⌋`.
             let lim = u128::from(config.min_score)
                 * u128::from(sc.den(&B {
                     x0: 0,
@@ -992,6 +1073,10 @@ pub fn propose(
                     x1: bw,
                     y1: bh,
                 }));
+            let thr = u64::try_from(lim >> 16).unwrap_or(u64::MAX);
+            let (iw, ih) = (bw / 2, bh / 2);
+            let (dx, dy) = ((bw - iw) / 2, (bh - ih) / 2);
+            let w1 = w + 1;
             for y0 in (0..=h - bh).step_by(rs) {
                 if let Some(pr) = prior {
                     let fr = frame.to_frame(Rect::new(0, y0 as u32, bw as u32, bh as u32));
@@ -1000,17 +1085,40 @@ pub fn propose(
                         continue;
                     }
                 }
+                // Rows of the integral images this window row reads.
+                let (Some(g0), Some(g1), Some(p0), Some(p1)) = (
+                    sc.gi.get(y0 * w1..(y0 + 1) * w1),
+                    sc.gi.get((y0 + bh) * w1..(y0 + bh + 1) * w1),
+                    sc.pi.get((y0 + dy) * w1 + dx..(y0 + dy + 1) * w1),
+                    sc.pi.get((y0 + dy + ih) * w1 + dx..(y0 + dy + ih + 1) * w1),
+                ) else {
+                    continue;
+                };
                 for x0 in (0..=w - bw).step_by(cs) {
+                    dbg(0, 1);
+                    let at = |r: &[u64], x: usize| r.get(x).copied().unwrap_or(0);
+                    // Group magnitudes with centroid in the window, then minus the inner box.
+                    let gsum = (at(g1, x0 + bw) + at(g0, x0))
+                        .wrapping_sub(at(g1, x0))
+                        .wrapping_sub(at(g0, x0 + bw));
+                    if gsum <= thr {
+                        continue;
+                    }
+                    let psum = (at(p1, x0 + iw) + at(p0, x0))
+                        .wrapping_sub(at(p1, x0))
+                        .wrapping_sub(at(p0, x0 + iw));
+                    let ub = gsum.saturating_sub(psum);
+                    if ub <= thr {
+                        continue;
+                    }
+                    dbg(1, 1);
                     let b = B {
                         x0,
                         y0,
                         x1: x0 + bw,
                         y1: y0 + bh,
                     };
-                    if u128::from(sc.bound(&b)) << 16 <= lim {
-                        continue;
-                    }
-                    let s = sc.score(&b);
+                    let s = sc.score_from(&b, ub);
                     if s <= config.min_score {
                         continue;
                     }
@@ -1022,6 +1130,7 @@ pub fn propose(
                         score: s,
                     };
                     // Step sizes ride along in the heap: recomputed from the size below.
+                    dbg(2, 1);
                     if heap_push(cands, &mut nc, p) {
                         dropped += 1;
                     }
