@@ -52,7 +52,10 @@ fn bench(c: &mut Criterion) {
     let img = image::imageops::resize(&img, 2048, 1024, image::imageops::FilterType::Triangle);
     let mut g = c.benchmark_group("proposals");
     g.sample_size(10);
-    let cfg = EdgeBoxConfig::default();
+    let mut cfg = EdgeBoxConfig::default();
+    if std::env::var("TOD_BENCH_SETUP").is_ok() {
+        cfg.min_box_area = 1 << 30;
+    }
     let band = SizeBand {
         row_lo: 360,
         row_hi: 950,
@@ -98,13 +101,6 @@ fn bench(c: &mut Criterion) {
             std::fs::write(format!("{d}-{w}x{h}-{tag}.txt"), txt).expect("dump");
         }
         eprintln!(
-            "counters {:?}",
-            tod_core::proposals::edge_boxes::DBG
-                .iter()
-                .map(|a| a.swap(0, std::sync::atomic::Ordering::Relaxed))
-                .collect::<Vec<_>>()
-        );
-        eprintln!(
             "{}x{} {tag}: {} boxes, overflow {}, scratch {} bytes",
             w,
             h,
@@ -112,6 +108,26 @@ fn bench(c: &mut Criterion) {
             n.overflow,
             scratch.len()
         );
+        // TOD_BENCH_MIN=n: the fastest of n runs (robust on a loaded machine), no criterion.
+        if let Some(runs) = std::env::var("TOD_BENCH_MIN").ok().and_then(|v| v.parse().ok()) {
+            let mut best = f64::MAX;
+            for _ in 0..runs {
+                let t = std::time::Instant::now();
+                let c = propose(
+                    &cfg,
+                    ImageView::new(&e, w, h).unwrap(),
+                    ImageView::new(&o, w, h).unwrap(),
+                    &frame,
+                    prior,
+                    &mut scratch,
+                    &mut out,
+                );
+                best = best.min(t.elapsed().as_secs_f64());
+                black_box(c.ok());
+            }
+            eprintln!("{w}x{h}-{tag}: fastest of {runs} runs {:.2} ms", best * 1e3);
+            continue;
+        }
         g.bench_function(format!("{w}x{h}-{tag}"), |b| {
             b.iter(|| {
                 propose(

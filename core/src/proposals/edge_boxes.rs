@@ -56,13 +56,6 @@ use crate::edge_forest::nms::cos_sin;
 use crate::layers::LayerFrame;
 use crate::{Error, ImageView, Rect};
 
-#[allow(missing_docs)]
-pub static DBG: [core::sync::atomic::AtomicU64; 8] = [const { core::sync::atomic::AtomicU64::new(0) }; 8];
-#[allow(missing_docs)]
-pub fn dbg(i: usize, v: u64) {
-    DBG[i].fetch_add(v, core::sync::atomic::Ordering::Relaxed);
-}
-
 /// Largest side of a working image (coordinates are kept in u16).
 pub const MAX_SIDE: usize = 16384;
 
@@ -167,7 +160,9 @@ struct Group {
     y0: u16,
     x1: u16,
     y1: u16,
-    /// Centroid pixel (rounded).
+    /// Anchor pixel: the group's first pixel in raster order. A box counts the group's
+    /// magnitude when it holds the anchor; as groups are 8-connected, a group with its anchor
+    /// in a box either lies strictly inside the box's outer ring or has a pixel on it.
     px: u16,
     py: u16,
     /// Mean normal, π/65536 units.
@@ -336,8 +331,24 @@ struct Scorer<'s> {
 }
 
 impl Scorer<'_> {
-    /// The magnitude sums' upper bound (numerator without border weights).
-    fn bound(&self, b: &B) -> u64 {
+    /// Grouped pixel magnitude strictly inside the outer ring of `b`: with the inner-box sum
+    /// subtracted, an upper bound of the score's numerator (only groups lying strictly inside
+    /// the ring keep a non-zero weight).
+    fn interior(&self, b: &B) -> u64 {
+        if b.x1 < b.x0 + 3 || b.y1 < b.y0 + 3 {
+            return 0;
+        }
+        let i = B {
+            x0: b.x0 + 1,
+            y0: b.y0 + 1,
+            x1: b.x1 - 1,
+            y1: b.y1 - 1,
+        };
+        box_sum(self.pi, self.w + 1, &i)
+    }
+
+    /// The inner-box pixel magnitude of `b`.
+    fn inner(&self, b: &B) -> u64 {
         let (bw, bh) = (b.x1 - b.x0, b.y1 - b.y0);
         let (iw, ih) = (bw / 2, bh / 2);
         let ix = b.x0 + (bw - iw) / 2;
@@ -348,9 +359,21 @@ impl Scorer<'_> {
             x1: ix + iw,
             y1: iy + ih,
         };
+        box_sum(self.pi, self.w + 1, &inner)
+    }
+
+    /// Score of `b` when it can exceed `floor` (**Q16.16**), else `None`: the full scoring
+    /// runs only when both magnitude bounds allow it.
+    fn score_above(&mut self, b: &B, floor: u32) -> Option<u32> {
         let g = box_sum(self.gi, self.w + 1, b);
-        let p = box_sum(self.pi, self.w + 1, &inner);
-        g.saturating_sub(p)
+        let p = self.inner(b);
+        let ub = g.saturating_sub(p);
+        let tight = ub.min(self.interior(b).saturating_sub(p));
+        let lim = u128::from(floor) * u128::from(self.den(b));
+        if u128::from(tight) << 16 <= lim {
+            return None;
+        }
+        Some(self.score_from(b, ub))
     }
 
     /// The normaliser `p^κ · 2^16` of a box.
@@ -404,19 +427,12 @@ impl Scorer<'_> {
         }
     }
 
-    /// Score of `b`, **Q16.16**.
-    fn score(&mut self, b: &B) -> u32 {
-        let ub = self.bound(b);
-        self.score_from(b, ub)
-    }
-
-    /// Score of `b` given its bound [`Scorer::bound`], **Q16.16**.
+    /// Score of `b` given `ub`, its anchored group magnitude minus its inner-box pixel
+    /// magnitude, **Q16.16**.
     fn score_from(&mut self, b: &B, ub: u64) -> u32 {
-        dbg(6, 1);
         if ub == 0 {
             return 0;
         }
-        dbg(4, 2 * (b.x1 - b.x0 + b.y1 - b.y0) as u64);
         let tick = self.next_tick();
         let (mut head, mut len, mut nv) = (0usize, 0usize, 0usize);
         // Groups with a pixel on the outer ring of the box: the first pixel of each side, then
@@ -465,7 +481,6 @@ impl Scorer<'_> {
         // Max-product relaxation through groups strictly inside the ring.
         let cap = self.queue.len().max(1);
         while len > 0 {
-            dbg(5, 1);
             let i = self.queue.get(head).copied().unwrap_or(0) as usize;
             head = (head + 1) % cap;
             len -= 1;
@@ -544,11 +559,11 @@ impl Scorer<'_> {
                     if t.x1 > self.w || t.y1 > self.h || t.x1 < t.x0 + 2 || t.y1 < t.y0 + 2 {
                         continue;
                     }
-                    dbg(3, 1);
-                    let s = self.score(&t);
-                    if s > score {
-                        score = s;
-                        b = t;
+                    if let Some(s) = self.score_above(&t, score) {
+                        if s > score {
+                            score = s;
+                            b = t;
+                        }
                     }
                 }
             }
@@ -822,6 +837,10 @@ pub fn propose(
         let (c2, s2) = cos_sin_double(o(p));
         let gr = &mut groups[g];
         gr.m = gr.m.saturating_add(ev as u32);
+        if gr.pcount == 0 {
+            gr.px = x as u16;
+            gr.py = y as u16;
+        }
         gr.pcount += 1;
         gr.x0 = gr.x0.min(x as u16);
         gr.y0 = gr.y0.min(y as u16);
@@ -843,8 +862,6 @@ pub fn propose(
         let my = a.sy.checked_mul(256).map_or(0, |v| (v + m / 2) / m);
         gr.cx = (mx as u32).min(((w - 1) as u32) << 8);
         gr.cy = (my as u32).min(((h - 1) as u32) << 8);
-        gr.px = ((gr.cx + 128) >> 8).min((w - 1) as u32) as u16;
-        gr.py = ((gr.cy + 128) >> 8).min((h - 1) as u32) as u16;
         gr.o = half_angle(a.sc, a.ss);
         gr.pstart = start;
         start += gr.pcount;
@@ -1095,7 +1112,6 @@ pub fn propose(
                     continue;
                 };
                 for x0 in (0..=w - bw).step_by(cs) {
-                    dbg(0, 1);
                     let at = |r: &[u64], x: usize| r.get(x).copied().unwrap_or(0);
                     // Group magnitudes with centroid in the window, then minus the inner box.
                     let gsum = (at(g1, x0 + bw) + at(g0, x0))
@@ -1111,13 +1127,15 @@ pub fn propose(
                     if ub <= thr {
                         continue;
                     }
-                    dbg(1, 1);
                     let b = B {
                         x0,
                         y0,
                         x1: x0 + bw,
                         y1: y0 + bh,
                     };
+                    if sc.interior(&b).saturating_sub(psum) <= thr {
+                        continue;
+                    }
                     let s = sc.score_from(&b, ub);
                     if s <= config.min_score {
                         continue;
@@ -1130,7 +1148,6 @@ pub fn propose(
                         score: s,
                     };
                     // Step sizes ride along in the heap: recomputed from the size below.
-                    dbg(2, 1);
                     if heap_push(cands, &mut nc, p) {
                         dropped += 1;
                     }

@@ -366,8 +366,10 @@ pub fn propose_float(
         let gr = &mut groups[g];
         gr.cx = a[0] / gr.m;
         gr.cy = a[1] / gr.m;
-        gr.px = (gr.cx.round() as usize).min(w - 1);
-        gr.py = (gr.cy.round() as usize).min(h - 1);
+        // The anchor: the group's first pixel in raster order.
+        let first = pixels[g][0];
+        gr.px = first % w;
+        gr.py = first / w;
         gr.o = a[3].atan2(a[2]).rem_euclid(2.0 * std::f64::consts::PI) / 2.0;
     }
     // Affinities.
