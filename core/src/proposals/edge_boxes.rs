@@ -679,16 +679,17 @@ pub fn propose(
     let stack: &mut [u32] = arena.take(n + 1)?;
     let rmass: &mut [u32] = arena.take(n + 1)?;
     let e = |i: usize| edges.get(i % w, i / w).unwrap_or(0);
-    let o = |i: usize| orient.get(i % w, i / w).unwrap_or(0);
+    let exy = |x: usize, y: usize| edges.get(x, y).unwrap_or(0);
+    let oxy = |x: usize, y: usize| orient.get(x, y).unwrap_or(0);
 
     // 1. Chains.
     const UNSEEN: u32 = u32::MAX;
-    for (i, l) in lab.iter_mut().take(n).enumerate() {
-        *l = if e(i) > config.edge_min_mag {
-            UNSEEN
-        } else {
-            0
-        };
+    for (y, row) in edges.rows().enumerate() {
+        for (x, &v) in row.iter().enumerate() {
+            if let Some(l) = lab.get_mut(y * w + x) {
+                *l = if v > config.edge_min_mag { UNSEEN } else { 0 };
+            }
+        }
     }
     let mut raw = 0u32;
     for seed in 0..n {
@@ -706,7 +707,7 @@ pub fn propose(
             top -= 1;
             let c = stack[top] as usize;
             let (cx, cy) = (c % w, c / w);
-            let oc = o(c);
+            let oc = oxy(cx, cy);
             for (dx, dy) in NEIGHBOURS {
                 let (nx, ny) = (cx as isize + dx, cy as isize + dy);
                 if nx < 0 || ny < 0 || nx as usize >= w || ny as usize >= h {
@@ -716,13 +717,13 @@ pub fn propose(
                 if lab[q] != UNSEEN {
                     continue;
                 }
-                let d = odiff(o(q), oc);
+                let d = odiff(oxy(nx as usize, ny as usize), oc);
                 if sum + d > config.edge_merge_thr {
                     break 'grow;
                 }
                 sum += d;
                 lab[q] = raw;
-                mass = mass.saturating_add(u32::from(e(q)));
+                mass = mass.saturating_add(u32::from(exy(nx as usize, ny as usize)));
                 if top < stack.len() {
                     stack[top] = q as u32;
                     top += 1;
@@ -747,7 +748,7 @@ pub fn propose(
         for k in 0..weak {
             let p = stack[k] as usize;
             let (px, py) = (p % w, p / w);
-            let op = o(p);
+            let op = oxy(px, py);
             let mut best: Option<(u32, u32)> = None;
             for (dx, dy) in NEIGHBOURS {
                 let (nx, ny) = (px as isize + dx, py as isize + dy);
@@ -758,7 +759,7 @@ pub fn propose(
                 if !strong(lab[q], rmass) {
                     continue;
                 }
-                let d = odiff(o(q), op);
+                let d = odiff(oxy(nx as usize, ny as usize), op);
                 if best.is_none_or(|(bd, _)| d < bd) {
                     best = Some((d, lab[q]));
                 }
@@ -833,8 +834,8 @@ pub fn propose(
             continue;
         }
         let (x, y) = (p % w, p / w);
-        let ev = u64::from(e(p));
-        let (c2, s2) = cos_sin_double(o(p));
+        let ev = u64::from(exy(x, y));
+        let (c2, s2) = cos_sin_double(oxy(x, y));
         let gr = &mut groups[g];
         gr.m = gr.m.saturating_add(ev as u32);
         if gr.pcount == 0 {
@@ -977,7 +978,7 @@ pub fn propose(
             let at = (y + 1) * w1 + x + 1;
             rg += gi_img[at];
             if lab[p] != 0 {
-                rp += u64::from(e(p));
+                rp += u64::from(exy(x, y));
             }
             gi_img[at] = gi_img[at - w1] + rg;
             pi_img[at] = pi_img[at - w1] + rp;
@@ -1111,13 +1112,39 @@ pub fn propose(
                 ) else {
                     continue;
                 };
-                for x0 in (0..=w - bw).step_by(cs) {
-                    let at = |r: &[u64], x: usize| r.get(x).copied().unwrap_or(0);
-                    // Group magnitudes with centroid in the window, then minus the inner box.
-                    let gsum = (at(g1, x0 + bw) + at(g0, x0))
-                        .wrapping_sub(at(g1, x0))
-                        .wrapping_sub(at(g0, x0 + bw));
+                let at = |r: &[u64], x: usize| r.get(x).copied().unwrap_or(0);
+                // Anchored group magnitude in this row strip left of column x (non-decreasing).
+                let strip = |x: usize| at(g1, x).wrapping_sub(at(g0, x));
+                let last = w - bw;
+                let mut next = 0usize;
+                while next <= last {
+                    let x0 = next;
+                    next += cs;
+                    // Group magnitudes anchored in the window, then minus the inner box.
+                    let base = strip(x0);
+                    let gsum = strip(x0 + bw).wrapping_sub(base);
                     if gsum <= thr {
+                        // A later window x0 + k·cs needs strip(x0 + k·cs + bw) > base + thr
+                        // (the strip never decreases): gallop to the first k that may pass.
+                        let target = base.saturating_add(thr);
+                        let fails = |k: usize| strip(x0 + k * cs + bw) <= target;
+                        let kmax = (last - x0) / cs;
+                        let mut hi = 1usize;
+                        while hi <= kmax && fails(hi) {
+                            hi *= 2;
+                        }
+                        // First passing k lies in (hi / 2, min(hi, kmax + 1)].
+                        let mut lo = hi / 2;
+                        let mut hi = hi.min(kmax + 1);
+                        while hi - lo > 1 {
+                            let mid = (lo + hi) / 2;
+                            if fails(mid) {
+                                lo = mid;
+                            } else {
+                                hi = mid;
+                            }
+                        }
+                        next = x0 + hi * cs;
                         continue;
                     }
                     let psum = (at(p1, x0 + iw) + at(p0, x0))
