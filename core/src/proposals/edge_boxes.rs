@@ -314,7 +314,8 @@ struct Scorer<'s> {
     /// Per pixel: the column of the first label-run start at or right of it in its row
     /// (`u32::MAX` if none); a run start is a labelled pixel whose left neighbour differs.
     nr: &'s [u32],
-    /// Per pixel: the row of the first label-run start at or below it in its column.
+    /// Per pixel, column-major (index `x·h + y`): the row of the first label-run start at or
+    /// below it in its column (`u32::MAX` if none).
     nd: &'s [u32],
     groups: &'s [Group],
     links: &'s [Link],
@@ -466,7 +467,7 @@ impl Scorer<'_> {
                     self.reach(g, 65536, tick, head, &mut len, &mut nv);
                 }
                 while y + 1 < y1 {
-                    y = self.nd.get((y + 1) * w + x).copied().unwrap_or(u32::MAX) as usize;
+                    y = self.nd.get(x * self.h + y + 1).copied().unwrap_or(u32::MAX) as usize;
                     if y >= y1 {
                         break;
                     }
@@ -944,15 +945,17 @@ pub fn propose(
             nr[p] = next;
         }
     }
+    // Column-major (index x·h + y), so a column scan reads consecutive entries.
     for y in (0..h).rev() {
         let row = y * w;
         for x in 0..w {
             let p = row + x;
             let l = lab[p];
-            nd[p] = if l != 0 && (y == 0 || lab[p - w] != l) {
+            let t = x * h + y;
+            nd[t] = if l != 0 && (y == 0 || lab[p - w] != l) {
                 y as u32
             } else if y + 1 < h {
-                nd[p + w]
+                nd[t + 1]
             } else {
                 u32::MAX
             };
