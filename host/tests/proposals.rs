@@ -195,3 +195,174 @@ proptest! {
         prop_assert!(r.is_err() || scratch.len() < 2);
     }
 }
+
+/// Ground-truth obstacle boxes of a synthetic frame (instance bounding boxes, frame pixels).
+fn instance_boxes(f: &tod_host::synth::Frame) -> Vec<Rect> {
+    let (w, h) = (f.width as usize, f.height as usize);
+    let mut bb: std::collections::BTreeMap<u16, (usize, usize, usize, usize)> = Default::default();
+    for y in 0..h {
+        for x in 0..w {
+            let id = f.instances[y * w + x];
+            if id != 0 {
+                let b = bb.entry(id).or_insert((x, y, x, y));
+                *b = (b.0.min(x), b.1.min(y), b.2.max(x), b.3.max(y));
+            }
+        }
+    }
+    bb.values()
+        .map(|&(x0, y0, x1, y1)| Rect::new(x0 as u32, y0 as u32, (x1 - x0 + 1) as u32, (y1 - y0 + 1) as u32))
+        .collect()
+}
+
+/// Recall of the instance boxes of `frames` synthetic 2048x1024 frames at IoU 0.5 and 0.7 with
+/// 1000 proposals on the road crop (rows 380..900), from the shipped forest's thinned edges and
+/// from a perfect map (the obstacles' inner boundaries at full strength). Returns per-source
+/// (hits .5, hits .7, boxes) and prints per-size detail.
+fn synth_recall(frames: u64, prior: bool) -> [(usize, usize, usize); 2] {
+    use tod_core::bundle::Bundle;
+    use tod_core::edge_forest::{detect, detect_scratch_len, EdgeConfig, EdgeForestModel};
+    use tod_core::proposals::{prior::encode_into, SizeBand, SizePrior};
+    use tod_host::synth::config::SynthConfig;
+    use tod_host::synth::{render_frame, FrameId, Split};
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../models/edges-bsds-small.todm"
+    ))
+    .unwrap();
+    let bundle = Bundle::parse(&bytes).unwrap();
+    let model = EdgeForestModel::from_bundle(&bundle).unwrap();
+    let band = SizeBand {
+        row_lo: 360,
+        row_hi: 950,
+        h_lo: 6,
+        h_hi: 250,
+        w_lo: 6,
+        w_hi: 500,
+        area_lo: 36,
+        area_hi: 125_000,
+    };
+    let mut pb = vec![0u8; 28];
+    encode_into(&[band], &mut pb).unwrap();
+    let sp = SizePrior::parse(&pb).unwrap();
+    let cfg = SynthConfig::default();
+    let ecfg = EdgeConfig {
+        thin: true,
+        ..EdgeConfig::default()
+    };
+    let pcfg = EdgeBoxConfig::default();
+    let crop = Rect::new(0, 380, 2048, 520);
+    let (cw, ch) = (crop.w as usize, crop.h as usize);
+    let lf = LayerFrame {
+        rect: crop,
+        shift: 0,
+    };
+    let mut res = [(0usize, 0usize, 0usize); 2];
+    for i in 0..frames {
+        let f = render_frame(
+            &cfg,
+            2048,
+            1024,
+            3,
+            FrameId {
+                split: Split::Test,
+                index: i,
+            },
+        );
+        let (w, h) = (f.width as usize, f.height as usize);
+        let gt: Vec<Rect> = instance_boxes(&f)
+            .into_iter()
+            .filter(|r| r.y >= crop.y && r.bottom() <= crop.bottom())
+            .collect();
+        if gt.is_empty() {
+            continue;
+        }
+        let rgb: Vec<[u8; 3]> = (0..ch)
+            .flat_map(|y| (0..cw).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                let p = ((y + crop.y as usize) * w + x) * 3;
+                [f.rgb[p], f.rgb[p + 1], f.rgb[p + 2]]
+            })
+            .collect();
+        let mut s = vec![0u8; detect_scratch_len(&ecfg, cw, ch)];
+        let mut forest = vec![0u16; cw * ch];
+        detect(
+            &model,
+            &ecfg,
+            ImageView::new(&rgb, cw, ch).unwrap(),
+            &mut s,
+            &mut forest,
+        )
+        .unwrap();
+        let inst = |x: usize, y: usize| f.instances[(y + crop.y as usize) * w + x];
+        let mut perfect = vec![0u16; cw * ch];
+        for y in 0..ch {
+            for x in 0..cw {
+                let id = inst(x, y);
+                let edge = id != 0
+                    && (x == 0
+                        || y == 0
+                        || x + 1 == cw
+                        || y + 1 == ch
+                        || inst(x - 1, y) != id
+                        || inst(x + 1, y) != id
+                        || inst(x, y - 1) != id
+                        || inst(x, y + 1) != id);
+                if edge {
+                    perfect[y * cw + x] = 65535;
+                }
+            }
+        }
+        let _ = h;
+        for (k, e) in [&forest, &perfect].into_iter().enumerate() {
+            let o = orientation(e, cw, ch);
+            let mut scratch = vec![0u8; scratch_len(&pcfg, cw, ch, 1000)];
+            let mut out = vec![Proposal::default(); 1000];
+            let c = propose(
+                &pcfg,
+                ImageView::new(e, cw, ch).unwrap(),
+                ImageView::new(&o, cw, ch).unwrap(),
+                &lf,
+                prior.then_some(&sp),
+                &mut scratch,
+                &mut out,
+            )
+            .unwrap();
+            let out = &out[..c.count];
+            for g in &gt {
+                let best = out
+                    .iter()
+                    .map(|p| (iou(&p.rect(), g), p))
+                    .fold((0.0, None), |a, (v, p)| if v > a.0 { (v, Some(p)) } else { a });
+                res[k].0 += usize::from(best.0 >= 0.5);
+                res[k].1 += usize::from(best.0 >= 0.7);
+                res[k].2 += 1;
+                eprintln!(
+                    "frame {i} {} gt {:?}: best IoU {:.2} {:?}",
+                    ["forest", "perfect"][k],
+                    (g.x, g.y, g.w, g.h),
+                    best.0,
+                    best.1.map(|p| (p.x, p.y, p.w, p.h, p.score))
+                );
+            }
+        }
+    }
+    res
+}
+
+/// Recall on synthetic road frames (slow: renders and runs the forest at 2048x1024);
+/// `cargo test --release -p tod-host --test proposals synth_frame_recall -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn synth_frame_recall() {
+    for prior in [false, true] {
+        let r = synth_recall(8, prior);
+        for (k, name) in ["forest edges", "perfect edges"].iter().enumerate() {
+            let (a, b, n) = r[k];
+            eprintln!(
+                "prior {prior}: {name}: recall of {n} obstacle boxes with 1000 proposals: IoU .5 {:.3}, IoU .7 {:.3}",
+                a as f64 / n.max(1) as f64,
+                b as f64 / n.max(1) as f64
+            );
+        }
+    }
+}
