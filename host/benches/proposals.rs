@@ -109,7 +109,10 @@ fn bench(c: &mut Criterion) {
             scratch.len()
         );
         // TOD_BENCH_MIN=n: the fastest of n runs (robust on a loaded machine), no criterion.
-        if let Some(runs) = std::env::var("TOD_BENCH_MIN").ok().and_then(|v| v.parse().ok()) {
+        if let Some(runs) = std::env::var("TOD_BENCH_MIN")
+            .ok()
+            .and_then(|v| v.parse().ok())
+        {
             let mut best = f64::MAX;
             for _ in 0..runs {
                 let t = std::time::Instant::now();

@@ -145,7 +145,7 @@ fn fixed_point_matches_the_float_reference() {
     let frac = matched as f64 / total as f64;
     let r = pearson(&sf, &sx);
     eprintln!("float top-100 matched at IoU>=0.9: {matched}/{total} = {frac:.3}; score correlation {r:.4}");
-    // Measured 0.990 (396/400) and 1.0000 on these four scenes.
+    // Measured 0.993 (397/400) and 1.0000 on these four scenes.
     assert!(frac >= 0.95, "{frac}");
     assert!(r >= 0.999, "{r}");
 }
@@ -168,7 +168,7 @@ fn recall_on_generated_boxes() {
     }
     let (r5, r7) = (hit5 as f64 / n as f64, hit7 as f64 / n as f64);
     eprintln!("recall of {n} generated boxes with 1000 proposals: IoU .5 {r5:.3}, IoU .7 {r7:.3}");
-    // Measured 0.980 and 0.920 (50 boxes).
+    // Measured 1.000 and 0.960 (50 boxes; 0.980 and 0.920 with the paper's one-pixel margin).
     assert!(r5 >= 0.95 && r7 >= 0.85, "{r5} {r7}");
 }
 
@@ -210,7 +210,14 @@ fn instance_boxes(f: &tod_host::synth::Frame) -> Vec<Rect> {
         }
     }
     bb.values()
-        .map(|&(x0, y0, x1, y1)| Rect::new(x0 as u32, y0 as u32, (x1 - x0 + 1) as u32, (y1 - y0 + 1) as u32))
+        .map(|&(x0, y0, x1, y1)| {
+            Rect::new(
+                x0 as u32,
+                y0 as u32,
+                (x1 - x0 + 1) as u32,
+                (y1 - y0 + 1) as u32,
+            )
+        })
         .collect()
 }
 
@@ -293,6 +300,11 @@ fn synth_recall(frames: u64, prior: bool) -> [(usize, usize, usize); 2] {
             &mut forest,
         )
         .unwrap();
+        // Normalised like the occlusion map the pipeline feeds in (max = 65535).
+        let mx = u32::from(forest.iter().copied().max().unwrap_or(0).max(1));
+        for v in forest.iter_mut() {
+            *v = (u32::from(*v) * 65535 / mx) as u16;
+        }
         let inst = |x: usize, y: usize| f.instances[(y + crop.y as usize) * w + x];
         let mut perfect = vec![0u16; cw * ch];
         for y in 0..ch {
@@ -329,10 +341,13 @@ fn synth_recall(frames: u64, prior: bool) -> [(usize, usize, usize); 2] {
             .unwrap();
             let out = &out[..c.count];
             for g in &gt {
-                let best = out
-                    .iter()
-                    .map(|p| (iou(&p.rect(), g), p))
-                    .fold((0.0, None), |a, (v, p)| if v > a.0 { (v, Some(p)) } else { a });
+                let best =
+                    out.iter()
+                        .map(|p| (iou(&p.rect(), g), p))
+                        .fold(
+                            (0.0, None),
+                            |a, (v, p)| if v > a.0 { (v, Some(p)) } else { a },
+                        );
                 res[k].0 += usize::from(best.0 >= 0.5);
                 res[k].1 += usize::from(best.0 >= 0.7);
                 res[k].2 += 1;
@@ -364,5 +379,67 @@ fn synth_frame_recall() {
                 b as f64 / n.max(1) as f64
             );
         }
+    }
+}
+
+#[test]
+#[ignore]
+fn dump_synth_edges() {
+    use tod_core::bundle::Bundle;
+    use tod_core::edge_forest::{detect, detect_scratch_len, EdgeConfig, EdgeForestModel};
+    use tod_host::synth::config::SynthConfig;
+    use tod_host::synth::{render_frame, FrameId, Split};
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../models/edges-bsds-small.todm"
+    ))
+    .unwrap();
+    let bundle = Bundle::parse(&bytes).unwrap();
+    let model = EdgeForestModel::from_bundle(&bundle).unwrap();
+    let f = render_frame(
+        &SynthConfig::default(),
+        2048,
+        1024,
+        3,
+        FrameId {
+            split: Split::Test,
+            index: 3,
+        },
+    );
+    let (x0, y0, cw, ch) = (960usize, 440usize, 120usize, 90usize);
+    let rgb: Vec<[u8; 3]> = (0..ch)
+        .flat_map(|y| (0..cw).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let p = ((y + y0) * 2048 + x + x0) * 3;
+            [f.rgb[p], f.rgb[p + 1], f.rgb[p + 2]]
+        })
+        .collect();
+    let ecfg = EdgeConfig {
+        thin: true,
+        ..EdgeConfig::default()
+    };
+    let mut s = vec![0u8; detect_scratch_len(&ecfg, cw, ch)];
+    let mut e = vec![0u16; cw * ch];
+    detect(
+        &model,
+        &ecfg,
+        ImageView::new(&rgb, cw, ch).unwrap(),
+        &mut s,
+        &mut e,
+    )
+    .unwrap();
+    for y in 20..80 {
+        let row: String = (20..110)
+            .map(|x| {
+                let v = e[y * cw + x];
+                let id = f.instances[(y + y0) * 2048 + x + x0];
+                match (v / 6554, id != 0) {
+                    (0, false) => '.',
+                    (0, true) => 'o',
+                    (k, _) => char::from(b'0' + k.min(9) as u8),
+                }
+            })
+            .collect();
+        eprintln!("{row}");
     }
 }

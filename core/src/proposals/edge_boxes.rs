@@ -95,6 +95,11 @@ pub struct EdgeBoxConfig {
     pub max_affinities: u32,
     /// Candidate windows kept for refinement (10000, the release's maxBoxes).
     pub max_candidates: u32,
+    /// Report each refined box shrunk by one pixel on every side (when at least 3 x 3), i.e.
+    /// the part inside its outer ring, the tightest box around the edges it scores (true):
+    /// matches inclusive object extents; the paper's box is one pixel larger all round, which
+    /// costs small boxes IoU (a 10 x 5 object gives 12 x 7, IoU 0.60).
+    pub tight: bool,
 }
 
 impl Default for EdgeBoxConfig {
@@ -115,6 +120,7 @@ impl Default for EdgeBoxConfig {
             max_groups: 1 << 16,
             max_affinities: 1 << 19,
             max_candidates: 10_000,
+            tight: true,
         }
     }
 }
@@ -1192,9 +1198,17 @@ pub fn propose(
         let c = cands[k];
         let b = B::from_proposal(&c);
         let (rs, cs) = (pos_step(c.h as usize), pos_step(c.w as usize));
-        let (b, s) = sc.refine(b, c.score, rs, cs);
+        let (mut b, s) = sc.refine(b, c.score, rs, cs);
         if s <= config.min_score {
             continue;
+        }
+        if config.tight && b.x1 >= b.x0 + 3 && b.y1 >= b.y0 + 3 {
+            b = B {
+                x0: b.x0 + 1,
+                y0: b.y0 + 1,
+                x1: b.x1 - 1,
+                y1: b.y1 - 1,
+            };
         }
         let fr = frame.to_frame(b.rect());
         if prior.is_some_and(|pr| !pr.admits(fr)) || fr.is_empty() {
@@ -1394,7 +1408,15 @@ mod tests {
             "................................",
         ]);
         let (boxes, _) = run(&EdgeBoxConfig::default(), &e, w, h, &frame0(w, h), None, 20);
-        // Edge boxes enclose their edges: the outline (6, 3, 18, 10) grown by one pixel.
+        // The tight box is about the outline (6, 3, 18, 10) itself; the paper's box
+        // (`tight: false`) encloses it with a one-pixel margin.
+        let target = Rect::new(6, 3, 18, 10);
+        assert!(boxes[0].rect().iou_at_least(&target, 8, 10), "{boxes:?}");
+        let loose = EdgeBoxConfig {
+            tight: false,
+            ..EdgeBoxConfig::default()
+        };
+        let (boxes, _) = run(&loose, &e, w, h, &frame0(w, h), None, 20);
         let target = Rect::new(5, 2, 20, 12);
         assert!(boxes[0].rect().iou_at_least(&target, 8, 10), "{boxes:?}");
     }

@@ -37,6 +37,8 @@ pub struct FloatConfig {
     pub min_affinity: f64,
     /// Candidates kept for refinement.
     pub max_candidates: usize,
+    /// Report boxes shrunk by one pixel all round (the inside of the outer ring).
+    pub tight: bool,
 }
 
 impl From<&EdgeBoxConfig> for FloatConfig {
@@ -56,6 +58,7 @@ impl From<&EdgeBoxConfig> for FloatConfig {
             kappa: f64::from(c.kappa_halves) / 2.0,
             min_affinity: f64::from(c.min_affinity) / 65536.0,
             max_candidates: c.max_candidates as usize,
+            tight: c.tight,
         }
     }
 }
@@ -488,7 +491,10 @@ pub fn propose_float(
     let mut boxes: Vec<FloatBox> = cands
         .iter()
         .filter_map(|&(v, b)| {
-            let (b, v) = s.refine(b, v, pos_step(b.3 - b.1), pos_step(b.2 - b.0));
+            let (mut b, v) = s.refine(b, v, pos_step(b.3 - b.1), pos_step(b.2 - b.0));
+            if c.tight && b.2 >= b.0 + 3 && b.3 >= b.1 + 3 {
+                b = (b.0 + 1, b.1 + 1, b.2 - 1, b.3 - 1);
+            }
             let r = frame.to_frame(Rect::new(
                 b.0 as u32,
                 b.1 as u32,
