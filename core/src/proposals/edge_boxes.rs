@@ -24,17 +24,30 @@
 //!    `h = round(s/√ar)` by integer square roots of Q48 products; position steps
 //!    `max(2, ⌊b(1−α)/(1+α)⌋)`. With a prior, a window size no band admits (in frame pixels)
 //!    is skipped whole, and so is every window row whose frame box the prior rejects.
-//! 4. *Score* `(Σ_{centroid in b} m_i − Σ q_i m_i − Σ_{p ∈ b_in} E_p) / (2(w+h))^κ`, clamped at
-//!    0: the first sum from an integral image of group magnitudes placed at their centroids,
-//!    the last from an integral image of grouped pixel magnitudes over the central
-//!    `⌊w/2⌋ x ⌊h/2⌋` box; `q_i` is 1 for groups with a pixel on the box's outer ring and the
-//!    best product of affinities along paths from them through groups lying strictly inside
-//!    the ring (max-product relaxation, links of product below `min_affinity` cut). The
+//! 4. *Score* `(Σ_{anchor in b} m_i − Σ q_i m_i − Σ_{p ∈ b_in} E_p) / (2(w+h))^κ`, clamped at
+//!    0. A group's *anchor* is its first pixel in raster order (a pixel of the group, not its
+//!    centroid: a box holding no pixel of a group never counts it, so a closed loop around a
+//!    small box no longer scores it). The first sum comes from an integral image of group
+//!    magnitudes placed at their anchors, the last from an integral image of grouped pixel
+//!    magnitudes over the central `⌊w/2⌋ x ⌊h/2⌋` box; `q_i` is 1 for groups with a pixel on
+//!    the box's outer ring and the best product of affinities along paths from them through
+//!    groups lying strictly inside the ring (max-product relaxation, links of product below
+//!    `min_affinity` cut). The ring is scanned through per-row and per-column jump tables to
+//!    the next label-run start, so a side costs its label runs, not its length. The
 //!    normaliser is a table of `p^κ · 2^16` (κ in halves: `p^⌊k/2⌋`, times `√p` in Q16 by
-//!    integer square root when k is odd). A window whose first-minus-last bound (an upper
-//!    bound, as weights are ≤ 1) is at most `min_score` is not scored further.
+//!    integer square root when k is odd).
+//!
+//!    Bounds skip work without changing any result: as groups are 8-connected, a group with
+//!    its anchor in the box either touches the ring (weight 1, contributes 0) or lies strictly
+//!    inside it, so the numerator is at most both (anchored magnitude − inner) and (grouped
+//!    pixel magnitude strictly inside the ring − inner). A window is scored only when both
+//!    exceed `min_score` times its normaliser; along a window row the anchored magnitude left
+//!    of a column never decreases, so runs of windows that cannot pass are galloped over;
+//!    a refinement move is scored only when its bounds can beat the current score.
 //! 5. *Refine* every stored candidate by coordinate descent: each side moves by ± half the
 //!    position step, then a quarter, … down to one pixel, keeping any move that raises the score.
+//!    With `tight` (default) the refined box is then shrunk by one pixel on every side (the
+//!    inside of its ring, the tightest box around the edges it scores).
 //! 6. *Prior and NMS.* Refined boxes are mapped to the frame; those with score ≤ `min_score`
 //!    or rejected by the prior are dropped; the rest are sorted (score descending, ties by
 //!    position) and greedily suppressed at IoU ≥ β (β ← β·η after each kept box while β > ½).
@@ -43,8 +56,8 @@
 //! pre-refinement score; windows pushed out of a full heap count as overflow, as do kept boxes
 //! beyond `out.len()`.
 //!
-//! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists, raw
-//! group masses) and 2 u64 integral images, 28 bytes, so **28 MB per Mpixel**, plus per group
+//! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists then
+//! the column jump table, raw group masses then the row jump table) and 2 u64 integral images, 28 bytes, so **28 MB per Mpixel**, plus per group
 //! (`max_groups`, default 65536: 6.4 MB) 97 bytes, 8 bytes per affinity link (`max_affinities`,
 //! default 2^19: 4.2 MB), 20 bytes per candidate and 8 per perimeter length.
 
