@@ -111,8 +111,22 @@ fn bench(c: &mut Criterion) {
         // TOD_BENCH_MIN=n: the fastest of n runs (robust on a loaded machine), no criterion.
         if let Some(runs) = std::env::var("TOD_BENCH_MIN")
             .ok()
-            .and_then(|v| v.parse().ok())
+            .and_then(|v| v.parse::<u32>().ok())
         {
+            // CPU time of this thread (user + system, clock ticks of 10 ms), not wall time.
+            let cpu = || -> f64 {
+                let st = std::fs::read_to_string("/proc/thread-self/stat").unwrap_or_default();
+                let f: Vec<&str> = st
+                    .rsplit(')')
+                    .next()
+                    .unwrap_or("")
+                    .split_whitespace()
+                    .collect();
+                // Fields 14 (utime) and 15 (stime) of stat are 11 and 12 after the name.
+                let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+                (tick(11) + tick(12)) / 100.0
+            };
+            let c0 = cpu();
             let mut best = f64::MAX;
             for _ in 0..runs {
                 let t = std::time::Instant::now();
@@ -128,7 +142,11 @@ fn bench(c: &mut Criterion) {
                 best = best.min(t.elapsed().as_secs_f64());
                 black_box(c.ok());
             }
-            eprintln!("{w}x{h}-{tag}: fastest of {runs} runs {:.2} ms", best * 1e3);
+            let per = (cpu() - c0) / f64::from(runs) * 1e3;
+            eprintln!(
+                "{w}x{h}-{tag}: fastest of {runs} runs {:.2} ms wall, mean CPU {per:.1} ms",
+                best * 1e3
+            );
             continue;
         }
         g.bench_function(format!("{w}x{h}-{tag}"), |b| {
