@@ -24,17 +24,30 @@
 //!    `h = round(s/√ar)` by integer square roots of Q48 products; position steps
 //!    `max(2, ⌊b(1−α)/(1+α)⌋)`. With a prior, a window size no band admits (in frame pixels)
 //!    is skipped whole, and so is every window row whose frame box the prior rejects.
-//! 4. *Score* `(Σ_{centroid in b} m_i − Σ q_i m_i − Σ_{p ∈ b_in} E_p) / (2(w+h))^κ`, clamped at
-//!    0: the first sum from an integral image of group magnitudes placed at their centroids,
-//!    the last from an integral image of grouped pixel magnitudes over the central
-//!    `⌊w/2⌋ x ⌊h/2⌋` box; `q_i` is 1 for groups with a pixel on the box's outer ring and the
-//!    best product of affinities along paths from them through groups lying strictly inside
-//!    the ring (max-product relaxation, links of product below `min_affinity` cut). The
+//! 4. *Score* `(Σ_{anchor in b} m_i − Σ q_i m_i − Σ_{p ∈ b_in} E_p) / (2(w+h))^κ`, clamped at
+//!    0. A group's *anchor* is its first pixel in raster order (a pixel of the group, not its
+//!    centroid: a box holding no pixel of a group never counts it, so a closed loop around a
+//!    small box no longer scores it). The first sum comes from an integral image of group
+//!    magnitudes placed at their anchors, the last from an integral image of grouped pixel
+//!    magnitudes over the central `⌊w/2⌋ x ⌊h/2⌋` box; `q_i` is 1 for groups with a pixel on
+//!    the box's outer ring and the best product of affinities along paths from them through
+//!    groups lying strictly inside the ring (max-product relaxation, links of product below
+//!    `min_affinity` cut). The ring is scanned through per-row and per-column jump tables to
+//!    the next label-run start, so a side costs its label runs, not its length. The
 //!    normaliser is a table of `p^κ · 2^16` (κ in halves: `p^⌊k/2⌋`, times `√p` in Q16 by
-//!    integer square root when k is odd). A window whose first-minus-last bound (an upper
-//!    bound, as weights are ≤ 1) is at most `min_score` is not scored further.
+//!    integer square root when k is odd).
+//!
+//!    Bounds skip work without changing any result: as groups are 8-connected, a group with
+//!    its anchor in the box either touches the ring (weight 1, contributes 0) or lies strictly
+//!    inside it, so the numerator is at most both (anchored magnitude − inner) and (grouped
+//!    pixel magnitude strictly inside the ring − inner). A window is scored only when both
+//!    exceed `min_score` times its normaliser; along a window row the anchored magnitude left
+//!    of a column never decreases, so runs of windows that cannot pass are galloped over;
+//!    a refinement move is scored only when its bounds can beat the current score.
 //! 5. *Refine* every stored candidate by coordinate descent: each side moves by ± half the
 //!    position step, then a quarter, … down to one pixel, keeping any move that raises the score.
+//!    With `tight` (default) the refined box is then shrunk by one pixel on every side (the
+//!    inside of its ring, the tightest box around the edges it scores).
 //! 6. *Prior and NMS.* Refined boxes are mapped to the frame; those with score ≤ `min_score`
 //!    or rejected by the prior are dropped; the rest are sorted (score descending, ties by
 //!    position) and greedily suppressed at IoU ≥ β (β ← β·η after each kept box while β > ½).
@@ -43,8 +56,8 @@
 //! pre-refinement score; windows pushed out of a full heap count as overflow, as do kept boxes
 //! beyond `out.len()`.
 //!
-//! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists, raw
-//! group masses) and 2 u64 integral images, 28 bytes, so **28 MB per Mpixel**, plus per group
+//! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists then
+//! the column jump table, raw group masses then the row jump table) and 2 u64 integral images, 28 bytes, so **28 MB per Mpixel**, plus per group
 //! (`max_groups`, default 65536: 6.4 MB) 97 bytes, 8 bytes per affinity link (`max_affinities`,
 //! default 2^19: 4.2 MB), 20 bytes per candidate and 8 per perimeter length.
 
@@ -95,6 +108,11 @@ pub struct EdgeBoxConfig {
     pub max_affinities: u32,
     /// Candidate windows kept for refinement (10000, the release's maxBoxes).
     pub max_candidates: u32,
+    /// Report each refined box shrunk by one pixel on every side (when at least 3 x 3), i.e.
+    /// the part inside its outer ring, the tightest box around the edges it scores (true):
+    /// matches inclusive object extents; the paper's box is one pixel larger all round, which
+    /// costs small boxes IoU (a 10 x 5 object gives 12 x 7, IoU 0.60).
+    pub tight: bool,
 }
 
 impl Default for EdgeBoxConfig {
@@ -115,6 +133,7 @@ impl Default for EdgeBoxConfig {
             max_groups: 1 << 16,
             max_affinities: 1 << 19,
             max_candidates: 10_000,
+            tight: true,
         }
     }
 }
@@ -160,7 +179,9 @@ struct Group {
     y0: u16,
     x1: u16,
     y1: u16,
-    /// Centroid pixel (rounded).
+    /// Anchor pixel: the group's first pixel in raster order. A box counts the group's
+    /// magnitude when it holds the anchor; as groups are 8-connected, a group with its anchor
+    /// in a box either lies strictly inside the box's outer ring or has a pixel on it.
     px: u16,
     py: u16,
     /// Mean normal, π/65536 units.
@@ -309,6 +330,12 @@ struct Scorer<'s> {
     w: usize,
     h: usize,
     lab: &'s [u32],
+    /// Per pixel: the column of the first label-run start at or right of it in its row
+    /// (`u32::MAX` if none); a run start is a labelled pixel whose left neighbour differs.
+    nr: &'s [u32],
+    /// Per pixel, column-major (index `x·h + y`): the row of the first label-run start at or
+    /// below it in its column (`u32::MAX` if none).
+    nd: &'s [u32],
     groups: &'s [Group],
     links: &'s [Link],
     gi: &'s [u64],
@@ -324,8 +351,24 @@ struct Scorer<'s> {
 }
 
 impl Scorer<'_> {
-    /// The magnitude sums' upper bound (numerator without border weights).
-    fn bound(&self, b: &B) -> u64 {
+    /// Grouped pixel magnitude strictly inside the outer ring of `b`: with the inner-box sum
+    /// subtracted, an upper bound of the score's numerator (only groups lying strictly inside
+    /// the ring keep a non-zero weight).
+    fn interior(&self, b: &B) -> u64 {
+        if b.x1 < b.x0 + 3 || b.y1 < b.y0 + 3 {
+            return 0;
+        }
+        let i = B {
+            x0: b.x0 + 1,
+            y0: b.y0 + 1,
+            x1: b.x1 - 1,
+            y1: b.y1 - 1,
+        };
+        box_sum(self.pi, self.w + 1, &i)
+    }
+
+    /// The inner-box pixel magnitude of `b`.
+    fn inner(&self, b: &B) -> u64 {
         let (bw, bh) = (b.x1 - b.x0, b.y1 - b.y0);
         let (iw, ih) = (bw / 2, bh / 2);
         let ix = b.x0 + (bw - iw) / 2;
@@ -336,9 +379,21 @@ impl Scorer<'_> {
             x1: ix + iw,
             y1: iy + ih,
         };
+        box_sum(self.pi, self.w + 1, &inner)
+    }
+
+    /// Score of `b` when it can exceed `floor` (**Q16.16**), else `None`: the full scoring
+    /// runs only when both magnitude bounds allow it.
+    fn score_above(&mut self, b: &B, floor: u32) -> Option<u32> {
         let g = box_sum(self.gi, self.w + 1, b);
-        let p = box_sum(self.pi, self.w + 1, &inner);
-        g.saturating_sub(p)
+        let p = self.inner(b);
+        let ub = g.saturating_sub(p);
+        let tight = ub.min(self.interior(b).saturating_sub(p));
+        let lim = u128::from(floor) * u128::from(self.den(b));
+        if u128::from(tight) << 16 <= lim {
+            return None;
+        }
+        Some(self.score_from(b, ub))
     }
 
     /// The normaliser `p^κ · 2^16` of a box.
@@ -392,30 +447,54 @@ impl Scorer<'_> {
         }
     }
 
-    /// Score of `b`, **Q16.16**.
-    fn score(&mut self, b: &B) -> u32 {
-        let ub = self.bound(b);
+    /// Score of `b` given `ub`, its anchored group magnitude minus its inner-box pixel
+    /// magnitude, **Q16.16**.
+    fn score_from(&mut self, b: &B, ub: u64) -> u32 {
         if ub == 0 {
             return 0;
         }
         let tick = self.next_tick();
         let (mut head, mut len, mut nv) = (0usize, 0usize, 0usize);
-        // Groups with a pixel on the outer ring of the box.
+        // Groups with a pixel on the outer ring of the box: the first pixel of each side, then
+        // the starts of label runs along it (jump tables).
         let (x0, y0, x1, y1) = (b.x0, b.y0, b.x1 - 1, b.y1 - 1);
         let w = self.w;
-        for x in x0..=x1 {
-            for y in [y0, y1] {
+        for y in [y0, y1] {
+            let row = y * w;
+            let mut x = x0;
+            let g = self.lab.get(row + x).copied().unwrap_or(0) as usize;
+            if g != 0 {
+                self.reach(g, 65536, tick, head, &mut len, &mut nv);
+            }
+            while x < x1 {
+                x = self.nr.get(row + x + 1).copied().unwrap_or(u32::MAX) as usize;
+                if x > x1 {
+                    break;
+                }
+                let g = self.lab.get(row + x).copied().unwrap_or(0) as usize;
+                self.reach(g, 65536, tick, head, &mut len, &mut nv);
+            }
+            if y1 == y0 {
+                break;
+            }
+        }
+        if y1 > y0 + 1 {
+            for x in [x0, x1] {
+                let mut y = y0 + 1;
                 let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
                 if g != 0 {
                     self.reach(g, 65536, tick, head, &mut len, &mut nv);
                 }
-            }
-        }
-        for y in y0 + 1..y1 {
-            for x in [x0, x1] {
-                let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
-                if g != 0 {
+                while y + 1 < y1 {
+                    y = self.nd.get(x * self.h + y + 1).copied().unwrap_or(u32::MAX) as usize;
+                    if y >= y1 {
+                        break;
+                    }
+                    let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
                     self.reach(g, 65536, tick, head, &mut len, &mut nv);
+                }
+                if x1 == x0 {
+                    break;
                 }
             }
         }
@@ -500,10 +579,11 @@ impl Scorer<'_> {
                     if t.x1 > self.w || t.y1 > self.h || t.x1 < t.x0 + 2 || t.y1 < t.y0 + 2 {
                         continue;
                     }
-                    let s = self.score(&t);
-                    if s > score {
-                        score = s;
-                        b = t;
+                    if let Some(s) = self.score_above(&t, score) {
+                        if s > score {
+                            score = s;
+                            b = t;
+                        }
                     }
                 }
             }
@@ -619,16 +699,17 @@ pub fn propose(
     let stack: &mut [u32] = arena.take(n + 1)?;
     let rmass: &mut [u32] = arena.take(n + 1)?;
     let e = |i: usize| edges.get(i % w, i / w).unwrap_or(0);
-    let o = |i: usize| orient.get(i % w, i / w).unwrap_or(0);
+    let exy = |x: usize, y: usize| edges.get(x, y).unwrap_or(0);
+    let oxy = |x: usize, y: usize| orient.get(x, y).unwrap_or(0);
 
     // 1. Chains.
     const UNSEEN: u32 = u32::MAX;
-    for (i, l) in lab.iter_mut().take(n).enumerate() {
-        *l = if e(i) > config.edge_min_mag {
-            UNSEEN
-        } else {
-            0
-        };
+    for (y, row) in edges.rows().enumerate() {
+        for (x, &v) in row.iter().enumerate() {
+            if let Some(l) = lab.get_mut(y * w + x) {
+                *l = if v > config.edge_min_mag { UNSEEN } else { 0 };
+            }
+        }
     }
     let mut raw = 0u32;
     for seed in 0..n {
@@ -646,7 +727,7 @@ pub fn propose(
             top -= 1;
             let c = stack[top] as usize;
             let (cx, cy) = (c % w, c / w);
-            let oc = o(c);
+            let oc = oxy(cx, cy);
             for (dx, dy) in NEIGHBOURS {
                 let (nx, ny) = (cx as isize + dx, cy as isize + dy);
                 if nx < 0 || ny < 0 || nx as usize >= w || ny as usize >= h {
@@ -656,13 +737,13 @@ pub fn propose(
                 if lab[q] != UNSEEN {
                     continue;
                 }
-                let d = odiff(o(q), oc);
+                let d = odiff(oxy(nx as usize, ny as usize), oc);
                 if sum + d > config.edge_merge_thr {
                     break 'grow;
                 }
                 sum += d;
                 lab[q] = raw;
-                mass = mass.saturating_add(u32::from(e(q)));
+                mass = mass.saturating_add(u32::from(exy(nx as usize, ny as usize)));
                 if top < stack.len() {
                     stack[top] = q as u32;
                     top += 1;
@@ -687,7 +768,7 @@ pub fn propose(
         for k in 0..weak {
             let p = stack[k] as usize;
             let (px, py) = (p % w, p / w);
-            let op = o(p);
+            let op = oxy(px, py);
             let mut best: Option<(u32, u32)> = None;
             for (dx, dy) in NEIGHBOURS {
                 let (nx, ny) = (px as isize + dx, py as isize + dy);
@@ -698,7 +779,7 @@ pub fn propose(
                 if !strong(lab[q], rmass) {
                     continue;
                 }
-                let d = odiff(o(q), op);
+                let d = odiff(oxy(nx as usize, ny as usize), op);
                 if best.is_none_or(|(bd, _)| d < bd) {
                     best = Some((d, lab[q]));
                 }
@@ -773,10 +854,14 @@ pub fn propose(
             continue;
         }
         let (x, y) = (p % w, p / w);
-        let ev = u64::from(e(p));
-        let (c2, s2) = cos_sin_double(o(p));
+        let ev = u64::from(exy(x, y));
+        let (c2, s2) = cos_sin_double(oxy(x, y));
         let gr = &mut groups[g];
         gr.m = gr.m.saturating_add(ev as u32);
+        if gr.pcount == 0 {
+            gr.px = x as u16;
+            gr.py = y as u16;
+        }
         gr.pcount += 1;
         gr.x0 = gr.x0.min(x as u16);
         gr.y0 = gr.y0.min(y as u16);
@@ -798,8 +883,6 @@ pub fn propose(
         let my = a.sy.checked_mul(256).map_or(0, |v| (v + m / 2) / m);
         gr.cx = (mx as u32).min(((w - 1) as u32) << 8);
         gr.cy = (my as u32).min(((h - 1) as u32) << 8);
-        gr.px = ((gr.cx + 128) >> 8).min((w - 1) as u32) as u16;
-        gr.py = ((gr.cy + 128) >> 8).min((h - 1) as u32) as u16;
         gr.o = half_angle(a.sc, a.ss);
         gr.pstart = start;
         start += gr.pcount;
@@ -866,6 +949,40 @@ pub fn propose(
         });
     }
 
+    // Run-start jump tables for the ring scans (the raw masses and pixel lists are done with).
+    let nr = rmass;
+    let nd = stack;
+    for y in 0..h {
+        let row = y * w;
+        let mut next = u32::MAX;
+        for x in (0..w).rev() {
+            let p = row + x;
+            let l = lab[p];
+            if l != 0 && (x == 0 || lab[p - 1] != l) {
+                next = x as u32;
+            }
+            nr[p] = next;
+        }
+    }
+    // Column-major (index x·h + y), so a column scan reads consecutive entries.
+    for y in (0..h).rev() {
+        let row = y * w;
+        for x in 0..w {
+            let p = row + x;
+            let l = lab[p];
+            let t = x * h + y;
+            nd[t] = if l != 0 && (y == 0 || lab[p - w] != l) {
+                y as u32
+            } else if y + 1 < h {
+                nd[t + 1]
+            } else {
+                u32::MAX
+            };
+        }
+    }
+    nr[n] = u32::MAX;
+    nd[n] = u32::MAX;
+
     // Integral images: group magnitudes at centroids, grouped pixel magnitudes.
     let w1 = w + 1;
     let gi_img: &mut [u64] = arena.take(w1 * (h + 1))?;
@@ -883,7 +1000,7 @@ pub fn propose(
             let at = (y + 1) * w1 + x + 1;
             rg += gi_img[at];
             if lab[p] != 0 {
-                rp += u64::from(e(p));
+                rp += u64::from(exy(x, y));
             }
             gi_img[at] = gi_img[at - w1] + rg;
             pi_img[at] = pi_img[at - w1] + rp;
@@ -913,6 +1030,8 @@ pub fn propose(
         w,
         h,
         lab,
+        nr,
+        nd,
         groups,
         links,
         gi: gi_img,
@@ -985,6 +1104,8 @@ pub fn propose(
                 None => 0,
             };
             let (rs, cs) = (pos_step(bh), pos_step(bw));
+            // Skip a window when its bound `ub` has `ub · 2^16 ≤ min_score · den`, i.e.
+            // `ub ≤ ⌊min_score · den / 2^16⌋`.
             let lim = u128::from(config.min_score)
                 * u128::from(sc.den(&B {
                     x0: 0,
@@ -992,6 +1113,10 @@ pub fn propose(
                     x1: bw,
                     y1: bh,
                 }));
+            let thr = u64::try_from(lim >> 16).unwrap_or(u64::MAX);
+            let (iw, ih) = (bw / 2, bh / 2);
+            let (dx, dy) = ((bw - iw) / 2, (bh - ih) / 2);
+            let w1 = w + 1;
             for y0 in (0..=h - bh).step_by(rs) {
                 if let Some(pr) = prior {
                     let fr = frame.to_frame(Rect::new(0, y0 as u32, bw as u32, bh as u32));
@@ -1000,17 +1125,67 @@ pub fn propose(
                         continue;
                     }
                 }
-                for x0 in (0..=w - bw).step_by(cs) {
+                // Rows of the integral images this window row reads.
+                let (Some(g0), Some(g1), Some(p0), Some(p1)) = (
+                    sc.gi.get(y0 * w1..(y0 + 1) * w1),
+                    sc.gi.get((y0 + bh) * w1..(y0 + bh + 1) * w1),
+                    sc.pi.get((y0 + dy) * w1 + dx..(y0 + dy + 1) * w1),
+                    sc.pi.get((y0 + dy + ih) * w1 + dx..(y0 + dy + ih + 1) * w1),
+                ) else {
+                    continue;
+                };
+                let at = |r: &[u64], x: usize| r.get(x).copied().unwrap_or(0);
+                // Anchored group magnitude in this row strip left of column x (non-decreasing).
+                let strip = |x: usize| at(g1, x).wrapping_sub(at(g0, x));
+                let last = w - bw;
+                let mut next = 0usize;
+                while next <= last {
+                    let x0 = next;
+                    next += cs;
+                    // Group magnitudes anchored in the window, then minus the inner box.
+                    let base = strip(x0);
+                    let gsum = strip(x0 + bw).wrapping_sub(base);
+                    if gsum <= thr {
+                        // A later window x0 + k·cs needs strip(x0 + k·cs + bw) > base + thr
+                        // (the strip never decreases): gallop to the first k that may pass.
+                        let target = base.saturating_add(thr);
+                        let fails = |k: usize| strip(x0 + k * cs + bw) <= target;
+                        let kmax = (last - x0) / cs;
+                        let mut hi = 1usize;
+                        while hi <= kmax && fails(hi) {
+                            hi *= 2;
+                        }
+                        // First passing k lies in (hi / 2, min(hi, kmax + 1)].
+                        let mut lo = hi / 2;
+                        let mut hi = hi.min(kmax + 1);
+                        while hi - lo > 1 {
+                            let mid = (lo + hi) / 2;
+                            if fails(mid) {
+                                lo = mid;
+                            } else {
+                                hi = mid;
+                            }
+                        }
+                        next = x0 + hi * cs;
+                        continue;
+                    }
+                    let psum = (at(p1, x0 + iw) + at(p0, x0))
+                        .wrapping_sub(at(p1, x0))
+                        .wrapping_sub(at(p0, x0 + iw));
+                    let ub = gsum.saturating_sub(psum);
+                    if ub <= thr {
+                        continue;
+                    }
                     let b = B {
                         x0,
                         y0,
                         x1: x0 + bw,
                         y1: y0 + bh,
                     };
-                    if u128::from(sc.bound(&b)) << 16 <= lim {
+                    if sc.interior(&b).saturating_sub(psum) <= thr {
                         continue;
                     }
-                    let s = sc.score(&b);
+                    let s = sc.score_from(&b, ub);
                     if s <= config.min_score {
                         continue;
                     }
@@ -1036,9 +1211,17 @@ pub fn propose(
         let c = cands[k];
         let b = B::from_proposal(&c);
         let (rs, cs) = (pos_step(c.h as usize), pos_step(c.w as usize));
-        let (b, s) = sc.refine(b, c.score, rs, cs);
+        let (mut b, s) = sc.refine(b, c.score, rs, cs);
         if s <= config.min_score {
             continue;
+        }
+        if config.tight && b.x1 >= b.x0 + 3 && b.y1 >= b.y0 + 3 {
+            b = B {
+                x0: b.x0 + 1,
+                y0: b.y0 + 1,
+                x1: b.x1 - 1,
+                y1: b.y1 - 1,
+            };
         }
         let fr = frame.to_frame(b.rect());
         if prior.is_some_and(|pr| !pr.admits(fr)) || fr.is_empty() {
@@ -1238,7 +1421,15 @@ mod tests {
             "................................",
         ]);
         let (boxes, _) = run(&EdgeBoxConfig::default(), &e, w, h, &frame0(w, h), None, 20);
-        // Edge boxes enclose their edges: the outline (6, 3, 18, 10) grown by one pixel.
+        // The tight box is about the outline (6, 3, 18, 10) itself; the paper's box
+        // (`tight: false`) encloses it with a one-pixel margin.
+        let target = Rect::new(6, 3, 18, 10);
+        assert!(boxes[0].rect().iou_at_least(&target, 8, 10), "{boxes:?}");
+        let loose = EdgeBoxConfig {
+            tight: false,
+            ..EdgeBoxConfig::default()
+        };
+        let (boxes, _) = run(&loose, &e, w, h, &frame0(w, h), None, 20);
         let target = Rect::new(5, 2, 20, 12);
         assert!(boxes[0].rect().iou_at_least(&target, 8, 10), "{boxes:?}");
     }
