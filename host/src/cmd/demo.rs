@@ -110,18 +110,27 @@ pub fn run(args: Args) -> Result<()> {
         args.frames,
         t.elapsed().as_secs_f64()
     )?;
+    let f = |v: &serde_json::Value| v.as_f64().map_or("—".to_string(), |x| format!("{x:.4}"));
     writeln!(md, "| metric | value |\n|---|---|")?;
-    for key in ["ap", "fpr95", "best_f1"] {
-        if let Some(v) = metrics.get(key) {
-            writeln!(md, "| {key} | {v} |")?;
-        }
+    for key in ["ap", "fpr95", "best_f1", "average_recall"] {
+        writeln!(md, "| {key} | {} |", f(&metrics[key]))?;
     }
-    if let Some(t) = metrics.get("tpr_at_fpr") {
-        writeln!(md, "| TPR at FPR 0.5 / 1 / 1.5 / 2 % | {t} |")?;
-    }
-    if let Some(r) = metrics.get("recall_at_1000") {
-        writeln!(md, "| recall at 1000 boxes by IoU | {r} |")?;
-    }
+    let t = &metrics["tpr_at_fpr"];
+    writeln!(
+        md,
+        "| TPR at FPR 0.5 / 1 / 1.5 / 2 % | {} / {} / {} / {} |",
+        f(&t["0.005"]),
+        f(&t["0.01"]),
+        f(&t["0.015"]),
+        f(&t["0.02"])
+    )?;
+    let r = &metrics["recall_at_1000"];
+    writeln!(
+        md,
+        "| recall at 1000 boxes, IoU 0.5 / 0.7 | {} / {} |",
+        f(&r["0.5"]),
+        f(&r["0.7"])
+    )?;
     writeln!(
         md,
         "\nFull table: [eval/metrics.md](eval/metrics.md). Plots:\n"
