@@ -115,14 +115,14 @@ pub fn run(args: Args) -> Result<()> {
     for key in ["ap", "fpr95", "best_f1", "average_recall"] {
         writeln!(md, "| {key} | {} |", f(&metrics[key]))?;
     }
-    let t = &metrics["tpr_at_fpr"];
+    let tpr = &metrics["tpr_at_fpr"];
     writeln!(
         md,
         "| TPR at FPR 0.5 / 1 / 1.5 / 2 % | {} / {} / {} / {} |",
-        f(&t["0.005"]),
-        f(&t["0.01"]),
-        f(&t["0.015"]),
-        f(&t["0.02"])
+        f(&tpr["0.005"]),
+        f(&tpr["0.01"]),
+        f(&tpr["0.015"]),
+        f(&tpr["0.02"])
     )?;
     let r = &metrics["recall_at_1000"];
     writeln!(
