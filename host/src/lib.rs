@@ -15,6 +15,7 @@ pub mod overlay;
 pub mod plot;
 pub mod progress;
 pub mod reference;
+pub mod regression;
 pub mod report;
 pub mod rng;
 pub mod synth;

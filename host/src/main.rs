@@ -24,7 +24,7 @@ enum Command {
     /// Write a synthetic road-scene dataset in the Lost and Found layout.
     Synth(cmd::synth::Args),
     /// Evaluate a detector's probability maps and boxes on a dataset split.
-    Eval(cmd::eval::Args),
+    Eval(cmd::eval::CliArgs),
     /// Run the BSDS boundary benchmark (ODS, OIS, AP) on edge maps.
     EvalEdges(cmd::eval_edges::Args),
     /// Write structured-forest edge maps of images with a model bundle's edge forest.
@@ -35,6 +35,8 @@ enum Command {
     ResultsTable(cmd::results_table::Args),
     /// Train the structured edge forest on BSDS500 and/or road scenes into a model bundle.
     TrainEdges(cmd::train_edges::Args),
+    /// Check (or with --update rewrite) the golden vectors of the core (tests/golden/).
+    Golden(cmd::golden::Args),
 }
 
 fn main() {
@@ -45,12 +47,13 @@ fn main() {
         Command::Detect(a) => cmd::detect::run(a),
         Command::Bench(a) => cmd::bench::run(a),
         Command::Synth(a) => cmd::synth::run(a),
-        Command::Eval(a) => cmd::eval::run(a),
+        Command::Eval(a) => cmd::eval::run_cli(a),
         Command::EvalEdges(a) => cmd::eval_edges::run(a),
         Command::Edges(a) => cmd::edges::run(a),
         Command::EdgesBaseline(a) => cmd::edges_baseline::run(a),
         Command::TrainEdges(a) => cmd::train_edges::run(a),
         Command::ResultsTable(a) => cmd::results_table::run(a),
+        Command::Golden(a) => cmd::golden::run(a),
     };
     if let Err(e) = result {
         // One line: the cause chain joined by ": ".

@@ -7,6 +7,7 @@ pub mod edges;
 pub mod edges_baseline;
 pub mod eval;
 pub mod eval_edges;
+pub mod golden;
 pub mod results_table;
 pub mod synth;
 pub mod train;
