@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Accuracy regression check of a bundle on the small CI benchmark (docs/regression.md):
-# 4 synthetic 2048x1024 test frames of seed 2026 (generated here, deterministic) and the real
+# 4 synthetic 2048x1024 test frames of seed 2028 (generated here, deterministic) and the real
 # frame ../shared/data/road-frames/01_Hanns_Klemm_Str_45_000000_000270_leftImg8bit.jpg
 # (TOD_DATA overrides ../shared/data), detected with the bundle, evaluated and compared with
 # tests/baselines/default/metrics.json. Exit status 1 when a metric is worse than its
@@ -18,7 +18,7 @@ cd "$(dirname "$0")/.."
 MODEL=models/tod-default.todm
 BASELINE=tests/baselines/default
 OUT=target/regression
-SEED=2026
+SEED=2028
 FRAMES=4
 UPDATE=0
 EXTRA=()

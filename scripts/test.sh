@@ -20,3 +20,4 @@ bash scripts/firmware.sh
 
 step "tests (release build: the image and metric tests are heavy in debug)"
 cargo test --release --workspace
+step "accuracy regression of the shipped bundle (scripts/regression.sh)" && bash scripts/regression.sh

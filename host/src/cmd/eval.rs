@@ -296,7 +296,7 @@ pub fn run_with(args: Args, reg: &RegressionArgs) -> Result<()> {
         .unwrap_or_else(|| Path::new("."))
         .join(THUMBS_DIR);
     let shown: Vec<usize> = (0..cmp.frames.len())
-        .filter(|&i| cmp.frames[i].change > 0.0)
+        .filter(|&i| cmp.frames[i].change > compare::NOISE)
         .take(reg.frames_shown)
         .collect();
     if !shown.is_empty() {

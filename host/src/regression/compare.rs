@@ -343,8 +343,10 @@ pub struct Row {
     pub status: Status,
 }
 
-/// Differences below this are float noise, not changes.
-const EPS: f64 = 1e-12;
+/// Differences up to this are float noise, not changes (serde_json's float parsing is not
+/// exactly round-trip, so a value read back from a baseline can differ in the last bit).
+pub const NOISE: f64 = 1e-9;
+const EPS: f64 = NOISE;
 
 /// The verdict of one metric.
 pub fn judge(better: Better, base: Option<f64>, now: Option<f64>, tol: f64) -> Status {

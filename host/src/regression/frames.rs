@@ -196,7 +196,7 @@ pub fn thumbnail(prob: &[u16], w: u32, h: u32) -> GrayImage {
             }
         }
         // Mean in Q0.16, then to 0..255 rounded.
-        let mean = if n == 0 { 0 } else { s / n };
+        let mean = s.checked_div(n).unwrap_or(0);
         Luma([((mean * 255 + 32767) / 65535) as u8])
     })
 }
