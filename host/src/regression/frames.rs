@@ -195,9 +195,11 @@ pub fn thumbnail(prob: &[u16], w: u32, h: u32) -> GrayImage {
                 }
             }
         }
-        // Mean in Q0.16, then to 0..255 rounded.
-        let mean = s.checked_div(n).unwrap_or(0);
-        Luma([((mean * 255 + 32767) / 65535) as u8])
+        // The block mean scaled to 0..255, rounded to nearest (half up), in one division.
+        let v = (2 * 255 * s + n * 65535)
+            .checked_div(2 * 65535 * n)
+            .unwrap_or(0);
+        Luma([v.min(255) as u8])
     })
 }
 
