@@ -47,8 +47,12 @@ evaluate() { # name bundle [detect args...]
 : > "$OUT/times.txt"
 for k in 1 2 3 4; do train "ours$k" --layers $k; done
 train baseline --layers 1 --plain-edges
+train ours4-up --layers 4 --shifts 0,0,0,1
+train ours4-release --layers 4 --fusion release
 for k in 1 2 3 4; do evaluate "ours$k" "ours$k"; done
 evaluate baseline baseline
+evaluate ours4-up ours4-up
+evaluate ours4-release ours4-release
 evaluate ours4-float ours4 --float
 evaluate ours4-proposals ours4 --boxes proposals
 evaluate baseline-proposals baseline --boxes proposals
@@ -64,6 +68,11 @@ runs+=(--run "Ours@4, float reference=$OUT/eval-ours4-float")
 $tod results-table "${runs[@]}" --compare "Ours@4,Ours@4, float reference" --out "$OUT/tables.md" --force
 $tod results-table --run "Ours@4 proposals (before the regressor)=$OUT/eval-ours4-proposals" \
   --run "Baseline proposals=$OUT/eval-baseline-proposals" --out "$OUT/proposal-tables.md" --force
+
+$tod results-table --run "Ours@4=$OUT/eval-ours4" \
+  --run "Ours@4, farthest layer upscaled x2 (--shifts 0,0,0,1)=$OUT/eval-ours4-up" \
+  --run "Ours@4, release fusion (--fusion release)=$OUT/eval-ours4-release" \
+  --out "$OUT/variant-tables.md" --force
 
 cp "$OUT/eval-ours4/roc.png" docs/results-roc-ours4.png
 cp "$OUT/eval-ours4/recall_vs_iou.png" docs/results-recall-ours4.png
@@ -86,6 +95,10 @@ fi
   echo "## Pixel and box metrics (fixed-point core unless marked)"
   echo
   cat "$OUT/tables.md"
+  echo
+  echo "## Variants of Ours@4: the farthest layer upscaled x2, the release's fusion"
+  echo
+  cat "$OUT/variant-tables.md"
   echo
   echo "## The proposal stage alone (pooled Edge Boxes by objectness, before the regressor)"
   echo
