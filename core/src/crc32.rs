@@ -31,16 +31,55 @@ pub fn crc32(data: &[u8]) -> u32 {
 
 /// CRC-32 of the concatenation of `parts`, without joining them.
 pub fn crc32_parts(parts: &[&[u8]]) -> u32 {
-    !parts.iter().fold(!0u32, |c, part| {
-        part.iter().fold(c, |c, &b| {
+    parts
+        .iter()
+        .fold(Crc32::new(), |c, part| c.update(part))
+        .finish()
+}
+
+/// A running CRC-32: [`Crc32::update`] with pieces in order, then [`Crc32::finish`] gives
+/// [`crc32`] of their concatenation (for data that comes in pieces, e.g. image rows).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Crc32(u32);
+
+impl Default for Crc32 {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Crc32 {
+    /// The CRC of nothing yet.
+    pub const fn new() -> Self {
+        Self(!0)
+    }
+
+    /// Feeds `data`.
+    pub fn update(self, data: &[u8]) -> Self {
+        Self(data.iter().fold(self.0, |c, &b| {
             TABLE[((c ^ u32::from(b)) & 0xFF) as usize] ^ (c >> 8)
-        })
-    })
+        }))
+    }
+
+    /// The checksum of everything fed.
+    pub const fn finish(self) -> u32 {
+        !self.0
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn running_crc_equals_the_one_shot_over_any_split() {
+        let data: [u8; 37] = core::array::from_fn(|i| (i * 37 + 11) as u8);
+        for cut in 0..=data.len() {
+            let (a, b) = data.split_at(cut);
+            assert_eq!(Crc32::new().update(a).update(b).finish(), crc32(&data));
+        }
+        assert_eq!(Crc32::default().finish(), crc32(&[]));
+    }
 
     #[test]
     fn check_values() {

@@ -14,6 +14,7 @@
 
 use core::fmt;
 use heapless::Vec;
+use tod_core::crc32::Crc32;
 use tod_core::detector::Stage;
 use tod_core::layers::MAX_LAYERS;
 use tod_core::ImageView;
@@ -125,46 +126,15 @@ impl Clock for NoClock {
     }
 }
 
-const fn make_table() -> [u32; 256] {
-    let mut table = [0u32; 256];
-    let mut i = 0;
-    while i < 256 {
-        let mut c = i as u32;
-        let mut k = 0;
-        while k < 8 {
-            c = if c & 1 != 0 {
-                0xEDB8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
-            k += 1;
-        }
-        table[i] = c;
-        i += 1;
-    }
-    table
-}
-
-static TABLE: [u32; 256] = make_table();
-
-/// Streaming CRC-32, the same function as `tod_core::crc32::crc32` over the concatenation of
-/// everything fed (the core has only the one-shot form; strided images need pieces).
-#[derive(Clone, Copy, Debug)]
-pub struct Crc(u32);
-
-impl Default for Crc {
-    fn default() -> Self {
-        Self(!0)
-    }
-}
+/// Streaming CRC-32 (`tod_core::crc32::Crc32`) with feeders for plain values and strided
+/// images.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Crc(Crc32);
 
 impl Crc {
     /// Feeds bytes.
-    pub fn bytes(mut self, data: &[u8]) -> Self {
-        for &b in data {
-            self.0 = TABLE[((self.0 ^ u32::from(b)) & 0xFF) as usize] ^ (self.0 >> 8);
-        }
-        self
+    pub fn bytes(self, data: &[u8]) -> Self {
+        Self(self.0.update(data))
     }
 
     /// Feeds a slice of plain values as their little-endian bytes.
@@ -179,7 +149,7 @@ impl Crc {
 
     /// The checksum.
     pub fn finish(self) -> u32 {
-        !self.0
+        self.0.finish()
     }
 }
 
