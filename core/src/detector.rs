@@ -299,15 +299,15 @@ pub enum Stage<'s> {
 }
 
 /// Largest working size over the layers, in pixels.
-fn largest_layer(config: &PipelineConfig) -> (usize, usize, usize) {
-    let mut most = (1, 1, 1);
-    for l in config.layers() {
-        let (w, h) = l.working_size();
-        if w * h > most.2 {
-            most = (w, h, w * h);
-        }
-    }
-    most
+fn largest_layer(config: &PipelineConfig) -> usize {
+    config
+        .layers()
+        .iter()
+        .map(|l| {
+            let (w, h) = l.working_size();
+            w * h
+        })
+        .fold(1, usize::max)
 }
 
 /// Bytes of the region the stages share, one at a time.
@@ -349,7 +349,7 @@ fn stage_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
 pub fn scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
     let c = &models.config;
     let base = c.layers().first().map_or(0, fusion::scratch_elems);
-    let (_, _, n) = largest_layer(c);
+    let n = largest_layer(c);
     let e = cfg.max_atomic_edges;
     bytes_for::<u16>(base)
         + bytes_for::<u16>(c.width * c.height)
@@ -514,7 +514,7 @@ impl Run<'_, '_> {
                 occlusion::occlusion_map(fused, edge_id, scores, &mut self.occ[..n])?;
                 // The release normalises its map by the maximum: the proposal thresholds
                 // are relative to the strongest occlusion edge of the layer.
-                normalise_max(&mut self.occ[..n]);
+                fusion::normalise_max(&mut self.occ[..n]);
             }
             OcclusionBlend::Release => {
                 // O = the edge's score on its pixels, U = the boundary's fused strength
@@ -599,16 +599,6 @@ fn superpixel_count(cfg: &DetectorConfig, n: usize) -> u16 {
     (n / cfg.superpixel_area.max(1)).clamp(64, cap.max(64)) as u16
 }
 
-/// Scales a Q0.16 map so that its maximum is 65535 (an all-zero map stays zero).
-fn normalise_max(map: &mut [u16]) {
-    let max = map.iter().copied().max().unwrap_or(0) as u32;
-    if max > 0 && max < 65535 {
-        for v in map.iter_mut() {
-            *v = ((*v as u32 * 65535 + max / 2) / max) as u16;
-        }
-    }
-}
-
 /// Folds a layer's occlusion map into the frame map (pixel-wise maximum); `tmp` holds the
 /// layer's rectangle.
 fn merge_occlusion(
@@ -675,7 +665,7 @@ pub fn detect(
     let layers = c.layers();
     let base = layers.first().map_or(Rect::default(), |l| l.rect);
     let mut arena = Arena::new(scratch);
-    let (_, _, n) = largest_layer(c);
+    let n = largest_layer(c);
     let e = cfg.max_atomic_edges;
     let mut run = Run {
         models,
@@ -730,7 +720,7 @@ pub fn detect(
             .take::<u32>(triangle::scratch_len(w, cfg.background_radius))?;
         triangle::smooth(frame_occ, cfg.background_radius, tmp, background)?;
         // Spread over the whole background band, so its levels stay distinct.
-        normalise_max(background);
+        fusion::normalise_max(background);
     }
     let background_view = ImageView::new(&*background, w, h)?;
     let boxes: &[Proposal] = match proposals {

@@ -107,13 +107,20 @@ pub fn extract(acc: &[u16], base: Rect, layer: &LayerFrame, out: &mut [u16]) -> 
     } else {
         resize(view, ww, wh, out)?;
     }
-    let max = out.iter().copied().max().unwrap_or(0);
-    if max > 0 {
-        for v in out.iter_mut() {
-            *v = ((*v as u32 * 65535 + max as u32 / 2) / max as u32) as u16;
+    Ok(normalise_max(out))
+}
+
+/// Scales a map so that its maximum is 65535 (rounded; an all-zero map stays zero) and
+/// returns the maximum before scaling. The result is **Q0.16** whatever the input format.
+pub fn normalise_max(map: &mut [u16]) -> u16 {
+    let max = map.iter().copied().max().unwrap_or(0);
+    if max > 0 && max < 65535 {
+        let m = max as u32;
+        for v in map.iter_mut() {
+            *v = ((*v as u32 * 65535 + m / 2) / m) as u16;
         }
     }
-    Ok(max)
+    max
 }
 
 #[cfg(test)]
