@@ -118,8 +118,13 @@ pub struct DetectorConfig {
     /// Occlusion edge map of a layer.
     pub occlusion_blend: OcclusionBlend,
     /// Triangle radius that spreads the frame's occlusion map into the probability map's
-    /// background (at most [`triangle::MAX_RADIUS`]).
+    /// background, and the fused edges into its dense tie-break image (at most
+    /// [`triangle::MAX_RADIUS`]).
     pub background_radius: usize,
+    /// Block size (pixels) of the coarse term of the probability map's dense tie-break image.
+    pub background_block: usize,
+    /// Triangle radius, in blocks, of that coarse term (at most [`triangle::MAX_RADIUS`]).
+    pub background_block_radius: usize,
     /// Pixels per superpixel: a layer of n pixels asks for n / this regions.
     pub superpixel_area: usize,
     /// Most superpixels per layer.
@@ -145,6 +150,10 @@ impl Default for DetectorConfig {
             occlusion_blend: OcclusionBlend::Release,
             // About the height of a far obstacle: its interior gets a share of its outline.
             background_radius: 8,
+            // 8 x 8 blocks spread over 8 blocks: about 64 px, the size of a near obstacle, so
+            // its flat interior and the road around it still get a graded level.
+            background_block: 8,
+            background_block_radius: 8,
             // With superpixel_area this holds a 1.6 Mpixel layer; 3/4 of it is the target.
             // 16 x 16 pixels: tiny far obstacles (10-20 px) still get their own regions.
             superpixel_area: 256,
@@ -310,6 +319,17 @@ fn largest_layer(config: &PipelineConfig) -> usize {
         .fold(1, usize::max)
 }
 
+/// Stage bytes of [`dense_map`].
+fn background_scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
+    let c = &models.config;
+    let base = c.layers().first().map_or(Rect::default(), |l| l.rect);
+    let bw = base.w as usize;
+    let (gw, gh) = background_grid(cfg, c.width, c.height);
+    bytes_for::<u16>(bw * base.h as usize)
+        + 2 * bytes_for::<u16>(gw * gh)
+        + bytes_for::<u32>(background_tmp_len(cfg, bw, gw))
+}
+
 /// Bytes of the region the stages share, one at a time.
 fn stage_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
     let c = &models.config;
@@ -319,7 +339,8 @@ fn stage_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
             cfg.background_radius,
         )))
         .max(prob_map::rank_scratch_len(cfg.max_proposals))
-        .max(prob_map::map_scratch_len(c.width, c.height));
+        .max(prob_map::map_scratch_len(c.width, c.height))
+        .max(background_scratch_len(models, cfg));
     for l in c.layers() {
         let (w, h) = l.working_size();
         let rect = fusion::scratch_elems(l);
@@ -624,6 +645,111 @@ fn merge_occlusion(
     Ok(())
 }
 
+/// The dense tie-break image of the probability map ([`prob_map`], u16 Q0.16, frame size):
+/// the mean of two maps, each normalised to its maximum: the fused edge sum over R_1 (`acc`,
+/// Q2.14 over `base`, 0 outside) spread by a triangle filter of
+/// [`DetectorConfig::background_radius`], and the fused sum averaged over blocks of
+/// [`DetectorConfig::background_block`] pixels, spread by a triangle filter of
+/// [`DetectorConfig::background_block_radius`] blocks and resampled bilinearly to the frame.
+/// It orders only the pixels that neither a box nor the occlusion edges reach: the coarse
+/// term reaches the flat interiors of large obstacles and the open road around them (where
+/// the forest's edges are exactly 0), so almost every pixel of R_1 and its surroundings gets
+/// its own level instead of a tie at 0, pixels amid edge structure first.
+fn dense_map(
+    cfg: &DetectorConfig,
+    base: Rect,
+    acc: &[u16],
+    (w, h): (usize, usize),
+    stage: &mut [u8],
+    out: &mut [u16],
+) -> Result<(), Error> {
+    let (bw, bh) = (base.w as usize, base.h as usize);
+    let got = out.len();
+    let out = out
+        .get_mut(..w * h)
+        .ok_or(Error::BufferTooSmall { needed: w * h, got })?;
+    out.fill(0);
+    if bw * bh == 0 {
+        return Ok(());
+    }
+    let (gw, gh) = background_grid(cfg, w, h);
+    let mut arena = Arena::new(stage);
+    let fine: &mut [u16] = arena.take(bw * bh)?;
+    let grid: &mut [u16] = arena.take(gw * gh)?;
+    let spread: &mut [u16] = arena.take(gw * gh)?;
+    let tmp: &mut [u32] = arena.take(background_tmp_len(cfg, bw, gw))?;
+    let sum = ImageView::new(acc.get(..bw * bh).ok_or(Error::RectOutOfBounds)?, bw, bh)?;
+    triangle::smooth(sum, cfg.background_radius, tmp, fine)?;
+    fusion::normalise_max(fine);
+    block_mean(sum, base, cfg.background_block, gw, gh, grid)?;
+    let g = ImageView::new(&*grid, gw, gh)?;
+    triangle::smooth(g, cfg.background_block_radius, tmp, spread)?;
+    fusion::normalise_max(spread);
+    resize(ImageView::new(&*spread, gw, gh)?, w, h, out)?;
+    let (x0, y0) = (base.x as usize, base.y as usize);
+    for (y, frow) in fine.chunks_exact(bw).enumerate() {
+        let at = (y0 + y) * w + x0;
+        let row = out.get_mut(at..at + bw).ok_or(Error::RectOutOfBounds)?;
+        for (o, &f) in row.iter_mut().zip(frow) {
+            *o = ((u32::from(*o) + u32::from(f) + 1) >> 1) as u16;
+        }
+    }
+    Ok(())
+}
+
+/// The block grid of [`dense_map`] over a `w` x `h` frame.
+fn background_grid(cfg: &DetectorConfig, w: usize, h: usize) -> (usize, usize) {
+    let b = cfg.background_block.max(1);
+    (w.div_ceil(b), h.div_ceil(b))
+}
+
+/// `u32` elements of the triangle filters' row ring in [`dense_map`].
+fn background_tmp_len(cfg: &DetectorConfig, bw: usize, gw: usize) -> usize {
+    triangle::scratch_len(bw, cfg.background_radius)
+        .max(triangle::scratch_len(gw, cfg.background_block_radius))
+}
+
+/// Mean of `sum` (over `base`, frame pixels) in each `block` x `block` cell of the frame's
+/// `gw` x `gh` grid, counting pixels outside `base` as 0 (also those of a partial block
+/// beyond the frame's right or bottom edge: every cell divides by `block²`).
+fn block_mean(
+    sum: ImageView<'_, u16>,
+    base: Rect,
+    block: usize,
+    gw: usize,
+    gh: usize,
+    grid: &mut [u16],
+) -> Result<(), Error> {
+    let b = block.max(1);
+    let n = (b * b) as u64;
+    let got = grid.len();
+    let grid = grid.get_mut(..gw * gh).ok_or(Error::BufferTooSmall {
+        needed: gw * gh,
+        got,
+    })?;
+    grid.fill(0);
+    for gy in 0..gh {
+        for gx in 0..gw {
+            let mut total = 0u64;
+            let (ya, xa) = (gy * b, gx * b);
+            let xb = xa + b;
+            for y in ya..ya + b {
+                let Some(ry) = y.checked_sub(base.y as usize) else {
+                    continue;
+                };
+                let Some(row) = sum.row(ry) else { continue };
+                let lo = xa.saturating_sub(base.x as usize).min(row.len());
+                let hi = xb.saturating_sub(base.x as usize).min(row.len());
+                total += row[lo..hi].iter().map(|&v| u64::from(v)).sum::<u64>();
+            }
+            if let Some(g) = grid.get_mut(gy * gw + gx) {
+                *g = (total / n).min(65535) as u16;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Runs the chain on one frame. `proposals`: score these boxes (frame coordinates) instead
 /// of searching (the "regressor on precomputed proposals" mode); `observe` sees every stage.
 pub fn detect(
@@ -763,10 +889,13 @@ pub fn detect(
         .take_while(|b| b.score > cfg.prob.min_score)
         .count();
     report.strong = strong;
+    // The frame occlusion map has been read: its memory takes the dense tie-break image.
+    dense_map(cfg, base, run.acc, (w, h), &mut *run.stage, run.frame_occ)?;
     prob_map::probability_map(
         &cfg.prob,
         &ranked[..strong],
         Some(background_view),
+        Some(ImageView::new(&*run.frame_occ, w, h)?),
         w,
         h,
         &mut *run.stage,

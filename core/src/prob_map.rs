@@ -12,15 +12,22 @@
 //!   the scores of the top-half boxes covering the pixel, `S_max` its maximum over the frame and
 //!   `F` = [`ProbConfig::background_ceiling`]; this is the spec's normalised sum, mapped
 //!   affinely onto `[F, 65535]` (order between in-box pixels is unchanged);
-//! - **background** pixels, covered by no top-half box: `P = (F − 1) · b`, where `b ∈ [0, 1]`
-//!   is the mean of (a) the sum of the scores of the other kept boxes (the lower half) covering
-//!   the pixel, over its maximum, and (b) the caller's background image (u16 Q0.16, e.g. the
-//!   triangle-smoothed occlusion edge map) when one is given. So every background value is
-//!   below `F` and every in-box value at least `F` (rounding never crosses: see the code).
+//! - **background** pixels, covered by no top-half box, with evidence `b > 0`:
+//!   `P = T + (F − 1 − T) · b`, where `b ∈ [0, 1]` is the mean of (a) the sum of the scores of
+//!   the other kept boxes (the lower half) covering the pixel, over its maximum, and (b) the
+//!   caller's background image (u16 Q0.16, e.g. the triangle-smoothed occlusion edge map)
+//!   when one is given, and `T` = [`ProbConfig::tie_band`];
+//! - **tie-break** pixels, with no evidence (`b = 0`): `P = (T − 1) · d` with `d` the
+//!   caller's dense image (u16 Q0.16, e.g. edge density at a coarse scale), or 0 without one.
+//!
+//! So every in-box value is at least `F`, every background value in `[T, F)` and every
+//! tie-break value below `T` (rounding never crosses: see the code): the dense image only
+//! orders the pixels the evidence leaves tied at 0, and changes no other order.
 //!
 //! Without a background the pixels outside every box would all be tied at 0, and a pixel
 //! metric such as the FPR at 95 % TPR would have to take all of them at once (spec §7, last
-//! bullet); the lower-half boxes and the edge map order most of them.
+//! bullet); the lower-half boxes and the edge map order many of them, the dense image the
+//! rest.
 //!
 //! Scratch: [`rank_scratch_len`] (one `u32` index per box) and [`map_scratch_len`] (two rows
 //! of `u32` coverage sums, built row by row from a difference array, so the map needs no
@@ -68,6 +75,10 @@ pub struct ProbConfig {
     /// below. Default 4096 (1/16): leaves 15/16 of the range to the in-box ranking, while the
     /// background still has 4096 levels to order its pixels.
     pub background_ceiling: u16,
+    /// Levels below the background band for the pixels without evidence, ordered by the
+    /// dense image (`T`, Q0.16; below `background_ceiling`; 0 = none, they stay at 0).
+    /// Default 256: a sixteenth of the background band.
+    pub tie_band: u16,
 }
 
 impl Default for ProbConfig {
@@ -77,6 +88,7 @@ impl Default for ProbConfig {
             nms_iou: (7, 10),
             max_kept: 1000,
             background_ceiling: 4096,
+            tie_band: 256,
         }
     }
 }
@@ -191,12 +203,14 @@ fn coverage_row(boxes: &[ScoredBox], y: u32, row: &mut [u32]) {
 }
 
 /// The probability map of `ranked` (as returned by [`rank`]) into `out` (`width · height`,
-/// row-major, u16 Q0.16), with the optional `background` (u16 Q0.16, same size); see the module
-/// doc for the formula.
+/// row-major, u16 Q0.16), with the optional `background` and `dense` images (u16 Q0.16, same
+/// size); see the module doc for the formula.
+#[allow(clippy::too_many_arguments)]
 pub fn probability_map(
     config: &ProbConfig,
     ranked: &[ScoredBox],
     background: Option<ImageView<'_, u16>>,
+    dense: Option<ImageView<'_, u16>>,
     width: usize,
     height: usize,
     scratch: &mut [u8],
@@ -212,7 +226,7 @@ pub fn probability_map(
             got: out.len(),
         });
     }
-    if let Some(bg) = background {
+    for bg in [background, dense].into_iter().flatten() {
         if (bg.width(), bg.height()) != (width, height) {
             return Err(Error::SizeMismatch {
                 expected: (width, height),
@@ -221,7 +235,10 @@ pub fn probability_map(
         }
     }
     // Sums stay below 2^32: at most 65535 boxes of at most 65535 each.
-    if ranked.len() > 65535 || config.background_ceiling == 0 {
+    if ranked.len() > 65535
+        || config.background_ceiling == 0
+        || config.tie_band >= config.background_ceiling
+    {
         return Err(Error::ParameterOutOfRange);
     }
     let mut arena = Arena::new(scratch);
@@ -240,11 +257,13 @@ pub fn probability_map(
 
     // Pass 2: the values.
     let f = u64::from(config.background_ceiling);
+    let tie = u64::from(config.tie_band);
     let span = 65535 - f;
     for y in 0..height {
         coverage_row(top, y as u32, top_row);
         coverage_row(low, y as u32, low_row);
         let bg_row = background.and_then(|b| b.row(y));
+        let dense_row = dense.and_then(|d| d.row(y));
         let Some(out_row) = out.get_mut(y * width..(y + 1) * width) else {
             continue;
         };
@@ -265,8 +284,16 @@ pub fn probability_map(
                     Some(&e) => (from_boxes + ((u64::from(e) << 32) / 65535)) / 2,
                     None => from_boxes,
                 };
-                // b ≤ 2^32, so (F − 1) · b / 2^32 ≤ F − 1 (floor).
-                (((f - 1) * b) >> 32) as u16
+                if b > 0 {
+                    // b ≤ 2^32, so T + (F − 1 − T) · b / 2^32 ≤ F − 1 (floor).
+                    (tie + (((f - 1 - tie) * b) >> 32)) as u16
+                } else {
+                    // d ≤ 65535, so (T − 1) · d / 65535 ≤ T − 1 (floor); 0 when T = 0.
+                    let d = dense_row
+                        .and_then(|r| r.get(x))
+                        .map_or(0, |&d| u64::from(d));
+                    (tie.saturating_sub(1) * d / 65535) as u16
+                }
             };
         }
     }
@@ -371,7 +398,10 @@ mod tests {
 
     #[test]
     fn two_boxes_as_ascii_art() {
-        let c = ProbConfig::default();
+        let c = ProbConfig {
+            tie_band: 0,
+            ..ProbConfig::default()
+        };
         let (w, h) = (8, 5);
         // Two top-half boxes overlapping in two columns (ranked has 4 entries: top half = 2).
         let ranked = [
@@ -382,7 +412,7 @@ mod tests {
         ];
         let mut scratch = vec![0u8; map_scratch_len(w, h)];
         let mut out = vec![0u16; w * h];
-        probability_map(&c, &ranked, None, w, h, &mut scratch, &mut out).unwrap();
+        probability_map(&c, &ranked, None, None, w, h, &mut scratch, &mut out).unwrap();
         assert_eq!(
             art(&out, w, c.background_ceiling),
             [
@@ -403,14 +433,76 @@ mod tests {
         // A background image: mean of the two terms.
         let bg = vec![65535u16; w * h];
         let view = ImageView::new(&bg, w, h).unwrap();
-        probability_map(&c, &ranked, Some(view), w, h, &mut scratch, &mut out).unwrap();
+        probability_map(&c, &ranked, Some(view), None, w, h, &mut scratch, &mut out).unwrap();
         assert_eq!(out[4 * w + 7], 4095, "both terms 1");
         assert_eq!(out[0], 2047, "no box, edge 1");
         assert_eq!(out[w + 3], 65535, "in-box values ignore the background");
         let small = vec![0u16; w];
         let bad = ImageView::new(&small, w, 1).unwrap();
-        assert!(probability_map(&c, &ranked, Some(bad), w, h, &mut scratch, &mut out).is_err());
-        assert!(probability_map(&c, &ranked, None, w, h, &mut [], &mut out).is_err());
-        assert!(probability_map(&c, &ranked, None, w, h + 1, &mut scratch, &mut out).is_err());
+        assert!(
+            probability_map(&c, &ranked, Some(bad), None, w, h, &mut scratch, &mut out).is_err()
+        );
+        assert!(
+            probability_map(&c, &ranked, None, Some(bad), w, h, &mut scratch, &mut out).is_err()
+        );
+        assert!(probability_map(&c, &ranked, None, None, w, h, &mut [], &mut out).is_err());
+        assert!(
+            probability_map(&c, &ranked, None, None, w, h + 1, &mut scratch, &mut out).is_err()
+        );
+        let tied = ProbConfig {
+            tie_band: c.background_ceiling,
+            ..c
+        };
+        assert!(probability_map(&tied, &ranked, None, None, w, h, &mut scratch, &mut out).is_err());
+    }
+
+    #[test]
+    fn the_dense_image_orders_only_the_pixels_without_evidence() {
+        let c = ProbConfig::default();
+        let (w, h) = (6, 3);
+        // One top-half box at the left; one lower-half box in row 2.
+        let ranked = [sb(0, 0, 2, 2, 40000), sb(3, 2, 2, 1, 20000)];
+        let mut bg = vec![0u16; w * h];
+        bg[5] = 65535; // evidence at (5, 0)
+        let dense: Vec<u16> = (0..w * h).map(|i| (i * 3000) as u16).collect();
+        let mut scratch = vec![0u8; map_scratch_len(w, h)];
+        let mut out = vec![0u16; w * h];
+        let (bgv, dv) = (
+            ImageView::new(&bg, w, h).unwrap(),
+            ImageView::new(&dense, w, h).unwrap(),
+        );
+        probability_map(
+            &c,
+            &ranked,
+            Some(bgv),
+            Some(dv),
+            w,
+            h,
+            &mut scratch,
+            &mut out,
+        )
+        .unwrap();
+        let (f, t) = (c.background_ceiling, c.tie_band);
+        assert_eq!(out[0], 65535, "in the top box");
+        // Evidence from the background image alone: b = 1/2 -> T + floor(3839 / 2).
+        assert_eq!(out[5], t + 1919);
+        // The lower box with the background at 0: b = (1 + 0) / 2 as well.
+        assert_eq!(out[2 * w + 3], t + 1919);
+        // No evidence: (T - 1) * d / 65535, floor, increasing with d and below T.
+        assert_eq!(out[2], (255 * 6000 / 65535) as u16);
+        assert_eq!(out[2 * w + 5], (255 * 51000 / 65535) as u16);
+        for (i, &v) in out.iter().enumerate() {
+            let (x, y) = (i % w, i / w);
+            let in_box = x < 2 && y < 2;
+            let evidence = i == 5 || (y == 2 && (3..5).contains(&x));
+            match (in_box, evidence) {
+                (true, _) => assert!(v >= f),
+                (false, true) => assert!((t..f).contains(&v), "pixel {i}: {v}"),
+                (false, false) => assert!(v < t, "pixel {i}: {v}"),
+            }
+        }
+        // Without the dense image the same pixels stay at 0.
+        probability_map(&c, &ranked, Some(bgv), None, w, h, &mut scratch, &mut out).unwrap();
+        assert_eq!((out[2], out[2 * w + 5], out[5]), (0, 0, t + 1919));
     }
 }

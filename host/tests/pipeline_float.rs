@@ -357,8 +357,11 @@ fn figures(
         "ranking of the core's boxes and scores differs"
     );
     assert_eq!(strong, c.strong, "strong boxes of the core's ranking");
+    // The dense tie-break image needs the fusion sum, which the core does not show: the
+    // float chain's (its inputs agree with the core's to about 1e-3, see `fused`).
     let bg = pipeline::background(&core_map, w, h, cfg.background_radius);
-    let p = float_prob::probability_map(&params, &ranked[..strong], Some(&bg), w, h);
+    let p =
+        float_prob::probability_map(&params, &ranked[..strong], Some(&bg), Some(&f.dense), w, h);
     g.iso_prob = err(c.prob.iter().map(|&v| f64::from(v) / 65535.0), &p);
     g.strong = (c.strong, f.strong);
     g.ranked = (c.ranked.len(), f.ranked.len());
@@ -564,11 +567,15 @@ fn float_chain_matches_the_core() {
             most(&|g| g.iso_occlusion.1),
             3e-5,
         ),
-        ("probability alone, mean abs", most(&|g| g.iso_prob.0), 5e-6),
+        // Measured 6.8e-6 mean, 4.2e-5 (2.7 LSB) max: the ranking and the map on the core's
+        // boxes, scores and background, but the float chain's dense tie-break image (the
+        // core does not show its fusion sum), which differs by about 1e-3 and enters the
+        // tie band scaled by 256/65535.
+        ("probability alone, mean abs", most(&|g| g.iso_prob.0), 8e-6),
         (
             "probability alone, max abs",
             most(&|g| g.iso_prob.1),
-            2.0 / 65535.0,
+            3.5 / 65535.0,
         ),
     ];
     let floors = [
@@ -691,7 +698,8 @@ fn plain_edges_release_fusion_and_scaled_layers() {
     assert!(most(&|g| g.fused.0) <= 9e-4 && most(&|g| g.fused.1) <= 0.018);
     assert!(most(&|g| g.frame_occ.0) <= 3e-4);
     assert!(most(&|g| g.score_chain.0) <= 2.5e-3);
-    assert!(most(&|g| g.prob.0) <= 2.5e-5);
+    // Measured 3.1e-5 with the dense tie-break band (1.7e-5 to 3.1e-5 per frame).
+    assert!(most(&|g| g.prob.0) <= 4e-5);
     // Weak: on the dense plain edge maps the float edge-box search keeps other boxes than the
     // core's (measured 0.238 of the float top-100 matched at IoU >= 0.9 along the chain, 0.359
     // even on the core's own map).

@@ -71,7 +71,7 @@ proptest! {
         }
         let mut ms = vec![0u8; pm::map_scratch_len(w, h)];
         let mut map = vec![0u16; w * h];
-        pm::probability_map(&c, ranked, None, w, h, &mut ms, &mut map).unwrap();
+        pm::probability_map(&c, ranked, None, None, w, h, &mut ms, &mut map).unwrap();
         let top = &ranked[..n.div_ceil(2)];
         for y in 0..h {
             for x in 0..w {

@@ -186,6 +186,8 @@ pub struct FloatDetection {
     pub frame_occlusion: Vec<f64>,
     /// The probability map's background ([`background`] of the frame occlusion map), [0, 1].
     pub background: Vec<f64>,
+    /// The probability map's dense tie-break image ([`dense`]), [0, 1].
+    pub dense: Vec<f64>,
     /// The scored boxes: pooled B^f (edge-box score as Q16.16) or the given ones.
     pub boxes: Vec<Proposal>,
     /// Proposals that did not fit the pool.
@@ -211,6 +213,7 @@ pub fn prob_params(cfg: &DetectorConfig) -> ProbParams {
         nms_iou: p.nms_iou.0 as f64 / p.nms_iou.1 as f64,
         max_kept: p.max_kept,
         ceiling: f64::from(p.background_ceiling) / 65535.0,
+        tie: f64::from(p.tie_band) / 65535.0,
     }
 }
 
@@ -260,16 +263,73 @@ pub fn occlusion_of_scores(
 }
 
 /// The probability map's background: the frame occlusion map (`w · h`, [0, 1]) smoothed by
-/// the triangle filter of radius `radius` (border replicated; 0 = unchanged) and divided by
-/// its maximum.
+/// the triangle filter of radius `radius` (border replicated; 0 = unchanged), values below
+/// half a Q0.16 step set to 0, and divided by its maximum.
 pub fn background(frame_occ: &[f64], w: usize, h: usize, radius: usize) -> Vec<f64> {
     let mut b = if radius == 0 {
         frame_occ.to_vec()
     } else {
         triangle(frame_occ, w, h, radius)
     };
+    // Where the smoothed map rounds to 0 in the core's Q0.16 it is 0 here too: the
+    // probability map's tie-break band starts where the background is exactly 0, a step
+    // the two chains must take at the same pixels.
+    for v in b.iter_mut().filter(|v| **v < 0.5 / 65535.0) {
+        *v = 0.0;
+    }
     normalise_max(&mut b);
     b
+}
+
+/// The probability map's dense tie-break image, as the core's: the mean of two maps, each
+/// divided by its maximum: the fusion sum over its base rectangle (`base`, `fused`: real
+/// units, 0 outside) smoothed by the triangle filter of `cfg.background_radius` (border
+/// replicated), and the sum averaged over blocks of `cfg.background_block` frame pixels,
+/// smoothed by the triangle filter of `cfg.background_block_radius` blocks and resampled
+/// bilinearly to the `w` x `h` frame.
+pub fn dense(cfg: &DetectorConfig, w: usize, h: usize, base: Rect, fused: &[f64]) -> Vec<f64> {
+    let (bw, bh) = (base.w as usize, base.h as usize);
+    if bw * bh == 0 {
+        return vec![0.0; w * h];
+    }
+    let mut fine = triangle(fused, bw, bh, cfg.background_radius);
+    normalise_max(&mut fine);
+    let blk = cfg.background_block.max(1);
+    let (gw, gh) = (w.div_ceil(blk), h.div_ceil(blk));
+    let mut grid = vec![0.0; gw * gh];
+    for (gy, row) in grid.chunks_exact_mut(gw).enumerate() {
+        for (gx, g) in row.iter_mut().enumerate() {
+            let (ys, xs) = (gy * blk..(gy + 1) * blk, gx * blk..(gx + 1) * blk);
+            let mut total = 0.0;
+            for y in ys {
+                for x in xs.clone() {
+                    let (bx, by) = (
+                        x.wrapping_sub(base.x as usize),
+                        y.wrapping_sub(base.y as usize),
+                    );
+                    if bx < bw && by < bh {
+                        total += fused[by * bw + bx];
+                    }
+                }
+            }
+            *g = total / (blk * blk) as f64;
+        }
+    }
+    let mut spread = triangle(&grid, gw, gh, cfg.background_block_radius);
+    normalise_max(&mut spread);
+    let grid = Plane {
+        w: gw,
+        h: gh,
+        v: spread,
+    };
+    let mut d = edges::resize(&grid, w, h).v;
+    for (y, row) in fine.chunks_exact(bw).enumerate() {
+        let at = (base.y as usize + y) * w + base.x as usize;
+        for (c, &v) in d[at..at + bw].iter_mut().zip(row) {
+            *c = (*c + v) / 2.0;
+        }
+    }
+    d
 }
 
 /// Ranks every box (score above 0, NMS, at most `max_kept`) and returns the ranked boxes and
@@ -531,13 +591,22 @@ pub fn detect_float_with(
     let params = prob_params(cfg);
     let (ranked, strong) = rank_all(&params, &boxes, &scores);
     let background = background(&run.frame_occ, w, h, cfg.background_radius);
-    let prob = prob_map::probability_map(&params, &ranked[..strong], Some(&background), w, h);
+    let dense = dense(cfg, w, h, run.fusion.base(), run.fusion.sum());
+    let prob = prob_map::probability_map(
+        &params,
+        &ranked[..strong],
+        Some(&background),
+        Some(&dense),
+        w,
+        h,
+    );
     Ok(FloatDetection {
         width: w,
         height: h,
         layers: run.layers.into_iter().flatten().collect(),
         frame_occlusion: run.frame_occ,
         background,
+        dense,
         boxes,
         proposal_overflow: run.overflow,
         features,

@@ -2,9 +2,11 @@
 //!
 //! The same steps in f64: scores in [0, 1], keep score > `min_score`, sort by descending score
 //! (ties: earlier box first), greedy NMS dropping IoU ≥ `nms_iou`, at most `max_kept`; then
-//! `P = c + (1 − c) · S / S_max` on pixels covered by the top half, `P = c · b` elsewhere, with
-//! `c` the background ceiling and `b` the mean of the lower-half coverage over its maximum and
-//! the optional background image (as in the core, without its one-LSB margin).
+//! `P = c + (1 − c) · S / S_max` on pixels covered by the top half, `P = t + (c − t) · b`
+//! elsewhere when `b > 0` and `P = t · d` when `b = 0`, with `c` the background ceiling, `t`
+//! the tie band, `b` the mean of the lower-half coverage over its maximum and the optional
+//! background image, and `d` the optional dense image (as in the core, without its one-LSB
+//! margins).
 
 use tod_core::proposals::Proposal;
 use tod_core::Rect;
@@ -29,6 +31,8 @@ pub struct ProbParams {
     pub max_kept: usize,
     /// Background ceiling c (4096 / 65535, the core's default).
     pub ceiling: f64,
+    /// Tie band t (256 / 65535, the core's default).
+    pub tie: f64,
 }
 
 impl Default for ProbParams {
@@ -38,6 +42,7 @@ impl Default for ProbParams {
             nms_iou: 0.7,
             max_kept: 1000,
             ceiling: 4096.0 / 65535.0,
+            tie: 256.0 / 65535.0,
         }
     }
 }
@@ -87,6 +92,7 @@ pub fn probability_map(
     p: &ProbParams,
     ranked: &[RankedBox],
     background: Option<&[f64]>,
+    dense: Option<&[f64]>,
     width: usize,
     height: usize,
 ) -> Vec<f64> {
@@ -105,7 +111,11 @@ pub fn probability_map(
                     Some(bg) => (from_boxes + bg[i]) / 2.0,
                     None => from_boxes,
                 };
-                p.ceiling * b
+                if b > 0.0 {
+                    p.tie + (p.ceiling - p.tie) * b
+                } else {
+                    p.tie * dense.map_or(0.0, |d| d[i])
+                }
             }
         })
         .collect()
@@ -143,11 +153,23 @@ mod tests {
         let ef: Vec<f64> = edges.iter().map(|&e| f64::from(e) / 65535.0).collect();
         let mut ms = vec![0u8; pm::map_scratch_len(w, h)];
         let mut map = vec![0u16; w * h];
+        let dense: Vec<u16> = (0..w * h).map(|i| (i * 7919 % 65536) as u16).collect();
+        let df: Vec<f64> = dense.iter().map(|&d| f64::from(d) / 65535.0).collect();
         for bg in [false, true] {
             let view = ImageView::new(&edges, w, h).unwrap();
-            pm::probability_map(&c, &out[..n], bg.then_some(view), w, h, &mut ms, &mut map)
-                .unwrap();
-            let fm = probability_map(&p, &fr, bg.then_some(&ef[..]), w, h);
+            let dv = ImageView::new(&dense, w, h).unwrap();
+            pm::probability_map(
+                &c,
+                &out[..n],
+                bg.then_some(view),
+                Some(dv),
+                w,
+                h,
+                &mut ms,
+                &mut map,
+            )
+            .unwrap();
+            let fm = probability_map(&p, &fr, bg.then_some(&ef[..]), Some(&df), w, h);
             let errs: Vec<f64> = map
                 .iter()
                 .zip(&fm)
@@ -156,8 +178,9 @@ mod tests {
             let max = errs.iter().copied().fold(0.0, f64::max);
             let mean = errs.iter().sum::<f64>() / errs.len() as f64;
             eprintln!("prob map (background image: {bg}): max {max:.3e} mean {mean:.3e}");
-            // Bound 2 LSB: in-box values are rounded (0.5 LSB); background values are floored
-            // and carry the core's one-LSB margin below the ceiling (b · 1 LSB).
+            // Bound 2 LSB: in-box values are rounded (0.5 LSB); background and tie-break
+            // values are floored and carry the core's one-LSB margins below the ceiling and
+            // the tie band (b · 1 LSB, d · 1 LSB).
             assert!(
                 max <= 2.0 / 65535.0 && mean <= 1e-5,
                 "max {max} mean {mean}"

@@ -236,7 +236,7 @@ fn full_frame_cost() {
     let t = Instant::now();
     let mut ms = vec![0u8; pm::map_scratch_len(w, h)];
     let mut map = vec![0u16; w * h];
-    pm::probability_map(&c, &out[..n], None, w, h, &mut ms, &mut map).unwrap();
+    pm::probability_map(&c, &out[..n], None, None, w, h, &mut ms, &mut map).unwrap();
     let t_map = t.elapsed();
     eprintln!(
         "features: {} boxes in {t_feat:?} (scratch {} bytes); rank: {n} kept in {t_rank:?} \
