@@ -13,7 +13,7 @@
 //! | 16 | i32 | horizon row, frame rows, **Q16.16** |
 //! | 20 | u8 | layer count K (1..=4) |
 //! | 21 | u8 | fusion mode: 0 far to near (paper), 1 crop of the fully fused map (release) |
-//! | 22 | u8 | flags: bit 0 = plain edges (no occlusion classifier: O_k = Ê_k, the baseline) |
+//! | 22 | u8 | flags: bit 0 = plain edges (no occlusion classifier: O_k = Ê_k, the baseline); bit 1 = UCM contours (the release blend's U is the ultrametric contour map, `crate::ucm`) |
 //! | 23 | u8 | reserved, 0 |
 //! | 24 + 20k | 4 x u32, i8, 3 x u8 | layer k (near to far): x, y, w, h, scale shift, reserved 0 |
 //!
@@ -34,6 +34,10 @@ pub const SECTION_VERSION: u32 = 1;
 pub const HEADER_LEN: usize = 24;
 /// Bytes of one layer record.
 pub const LAYER_LEN: usize = 20;
+/// Flags bit: the plain-edges baseline ([`PipelineConfig::plain_edges`]).
+pub const FLAG_PLAIN_EDGES: u8 = 1;
+/// Flags bit: UCM contours in the release blend ([`PipelineConfig::ucm_contours`]).
+pub const FLAG_UCM_CONTOURS: u8 = 2;
 
 /// How the layers' edge maps are combined (spec §0).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -83,6 +87,9 @@ pub struct PipelineConfig {
     /// The baseline: proposals searched on the fused edges themselves, without superpixels
     /// and the occlusion classifier.
     pub plain_edges: bool,
+    /// The release blend `O² + (1 − O)·U` takes U from the ultrametric contour map of the
+    /// superpixels ([`crate::ucm`]) instead of the fused strength on boundary pixels.
+    pub ucm_contours: bool,
     layers: [LayerFrame; MAX_LAYERS],
     count: usize,
 }
@@ -127,6 +134,7 @@ impl PipelineConfig {
             camera,
             fusion,
             plain_edges: false,
+            ucm_contours: false,
             layers: stored,
             count: layers.len(),
         })
@@ -157,7 +165,8 @@ impl PipelineConfig {
             _ => return Err(bad("unknown fusion mode")),
         };
         let flags = *data.get(22).ok_or(short)?;
-        if flags > 1 || *data.get(23).ok_or(short)? != 0 {
+        if flags & !(FLAG_PLAIN_EDGES | FLAG_UCM_CONTOURS) != 0 || *data.get(23).ok_or(short)? != 0
+        {
             return Err(bad("unknown flags or reserved bytes not zero"));
         }
         if count == 0 || count > MAX_LAYERS {
@@ -177,7 +186,8 @@ impl PipelineConfig {
             }
         }
         let mut c = Self::new(width, height, camera, fusion, &layers[..count])?;
-        c.plain_edges = flags & 1 != 0;
+        c.plain_edges = flags & FLAG_PLAIN_EDGES != 0;
+        c.ucm_contours = flags & FLAG_UCM_CONTOURS != 0;
         Ok(c)
     }
 
@@ -203,7 +213,15 @@ impl PipelineConfig {
             FusionMode::FarToNear => 0,
             FusionMode::FullCrop => 1,
         };
-        out[22] = u8::from(self.plain_edges);
+        out[22] = (if self.plain_edges {
+            FLAG_PLAIN_EDGES
+        } else {
+            0
+        }) | (if self.ucm_contours {
+            FLAG_UCM_CONTOURS
+        } else {
+            0
+        });
         for (k, l) in self.layers().iter().enumerate() {
             let at = HEADER_LEN + k * LAYER_LEN;
             for (i, v) in [l.rect.x, l.rect.y, l.rect.w, l.rect.h].iter().enumerate() {
@@ -265,6 +283,22 @@ mod tests {
                 assert_eq!(&again[..m], &b[..n], "bit {bit}");
             }
         }
+    }
+
+    #[test]
+    fn flags_round_trip() {
+        let mut buf = [0u8; 128];
+        for (plain, ucm) in [(false, true), (true, false), (true, true)] {
+            let mut c = sample();
+            c.plain_edges = plain;
+            c.ucm_contours = ucm;
+            let n = c.encode(&mut buf).unwrap();
+            assert_eq!(buf[22], u8::from(plain) | (u8::from(ucm) << 1));
+            assert_eq!(PipelineConfig::parse(&buf[..n]), Ok(c));
+        }
+        let n = sample().encode(&mut buf).unwrap();
+        buf[22] = 4;
+        assert!(PipelineConfig::parse(&buf[..n]).is_err());
     }
 
     #[test]

@@ -30,7 +30,7 @@ use crate::proposals::prior::SizePrior;
 use crate::proposals::{Proposal, ProposalCount};
 use crate::regressor::{self, RegressionForest};
 use crate::superpixels::{self, SuperpixelConfig};
-use crate::{fusion, triangle, Error, ImageView, Rect};
+use crate::{fusion, triangle, ucm, Error, ImageView, Rect};
 
 /// The models of a bundle. The occlusion classifier and the regressor are optional so that
 /// the trainer can run the chain before they exist; [`detect`] stops where a model is missing.
@@ -99,8 +99,9 @@ pub enum OcclusionBlend {
     /// s · E, normalised by the layer's maximum: only edges the classifier believes are
     /// occlusion edges keep their strength.
     Product,
-    /// The release's F = s² + (1 − s) · U with U = E on boundary pixels, normalised by the
-    /// maximum: every boundary keeps its strength, occlusion edges are boosted.
+    /// The release's F = s² + (1 − s) · U with U = E on boundary pixels (or, with the
+    /// bundle's `ucm_contours`, the ultrametric contour map of [`crate::ucm`]), normalised by
+    /// the maximum: every boundary keeps its strength, occlusion edges are boosted.
     Release,
 }
 
@@ -341,6 +342,9 @@ fn stage_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
                 cfg.proposals_per_layer,
             ))
             .max(bytes_for::<u16>(rect));
+        if c.ucm_contours {
+            most = most.max(ucm_stage_len(cfg.max_regions, cfg.max_atomic_edges));
+        }
     }
     most
 }
@@ -534,6 +538,18 @@ impl Run<'_, '_> {
                     *o = s.unwrap_or(0);
                     *u = if s.is_some() { e } else { 0 };
                 }
+                if self.models.config.ucm_contours {
+                    // U = the superpixels' ultrametric contour map of the mean fused
+                    // strength along each atomic edge.
+                    ucm_map(
+                        fused,
+                        edge_id,
+                        regions,
+                        &self.table[..count.count],
+                        self.stage,
+                        &mut self.own[..n],
+                    )?;
+                }
                 occlusion::fuse_with_ucm(
                     ImageView::new(&self.orient[..n], ww, wh)?,
                     ImageView::new(&self.own[..n], ww, wh)?,
@@ -590,6 +606,31 @@ impl Run<'_, '_> {
         self.report.proposal_overflow += props.len() - take;
         Ok(())
     }
+}
+
+/// Stage bytes of [`ucm_map`] for `regions` regions and `edges` atomic edges.
+fn ucm_stage_len(regions: usize, edges: usize) -> usize {
+    2 * bytes_for::<u16>(edges) + bytes_for::<u8>(ucm::scratch_len(regions, edges))
+}
+
+/// The layer's ultrametric contour map (u16 Q0.16 on boundary pixels, 0 elsewhere) into
+/// `out`, from the mean fused strength of each atomic edge; `tmp` holds [`ucm_stage_len`].
+fn ucm_map(
+    fused: ImageView<'_, u16>,
+    edge_id: ImageView<'_, u16>,
+    regions: usize,
+    table: &[AtomicEdge],
+    tmp: &mut [u8],
+    out: &mut [u16],
+) -> Result<(), Error> {
+    let e = table.len();
+    let mut arena = Arena::new(tmp);
+    let strength: &mut [u16] = arena.take(e)?;
+    let levels: &mut [u16] = arena.take(e)?;
+    let scratch: &mut [u8] = arena.take(ucm::scratch_len(regions, e))?;
+    ucm::mean_strength(fused, edge_id, scratch, strength)?;
+    ucm::contours(regions, table, strength, scratch, levels)?;
+    ucm::paint(edge_id, levels, out)
 }
 
 /// Target superpixel count of an `n`-pixel layer: `n / superpixel_area`, at least 64, and

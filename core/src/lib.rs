@@ -39,6 +39,7 @@ pub mod rect;
 pub mod regressor;
 pub mod superpixels;
 pub mod triangle;
+pub mod ucm;
 
 pub use error::{Error, ModelError};
 pub use image::{ImageView, ImageViewMut};

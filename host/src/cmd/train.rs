@@ -42,6 +42,11 @@ pub struct Args {
     /// edges + Edge Boxes + regressor baseline.
     #[arg(long)]
     pub plain_edges: bool,
+    /// The release blend's U is the superpixels' ultrametric contour map (greedy merging by
+    /// mean boundary strength) instead of the fused strength on boundary pixels; stored in
+    /// the bundle (CONF flags bit 1), so `tod detect` uses it too.
+    #[arg(long)]
+    pub ucm: bool,
     /// Trees of the regression forest.
     #[arg(long)]
     pub trees: Option<usize>,
@@ -73,6 +78,7 @@ pub fn run(args: Args) -> Result<()> {
         fusion: fusion_mode(&args.fusion)?,
         shifts: args.shifts.clone(),
         plain_edges: args.plain_edges,
+        ucm_contours: args.ucm,
         limit: args.limit,
         ..TrainParams::default()
     };

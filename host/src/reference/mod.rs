@@ -10,3 +10,4 @@ pub mod prob_map;
 pub mod proposals;
 pub mod regressor;
 pub mod superpixels;
+pub mod ucm;

@@ -231,6 +231,24 @@ fn normalise_max(v: &mut [f64]) {
     }
 }
 
+/// The release blend with the bundle's `ucm_contours`: `O² + (1 − O)·U` on the atomic edges'
+/// pixels, O the edge's score and U (`ucm`, per pixel in [0, 1]) the ultrametric contour map
+/// (`reference::ucm`), 0 elsewhere, divided by its maximum.
+pub fn release_with_ucm(ucm: &[f64], edge_id: &[u16], scores: &[f64]) -> Vec<f64> {
+    let mut o: Vec<f64> = ucm
+        .iter()
+        .zip(edge_id)
+        .map(
+            |(&u, &id)| match usize::from(id).checked_sub(1).and_then(|k| scores.get(k)) {
+                Some(&s) => s * s + (1.0 - s) * u,
+                None => 0.0,
+            },
+        )
+        .collect();
+    normalise_max(&mut o);
+    o
+}
+
 /// A layer's occlusion map O_k in [0, 1] (maximum 1, all 0 without edges) from the fused map
 /// `fused` (u16 Q0.16, as the stages read it), the atomic-edge ids (0 none, else 1 + index)
 /// and the classifier's per-edge scores in [0, 1]. [`OcclusionBlend::Release`]: O = the edge's
@@ -417,7 +435,14 @@ impl Run<'_> {
                 table: &table,
             })?;
             let scores: Vec<f64> = feats.iter().map(|f| model.score(f)).collect();
-            let o = occlusion_of_scores(self.cfg.occlusion_blend, &fused, &edge_id, &scores);
+            let o = if self.models.config.ucm_contours
+                && self.cfg.occlusion_blend == OcclusionBlend::Release
+            {
+                let u = super::ucm::ucm_map(regions, &table, &fused, &edge_id);
+                release_with_ucm(&u, &edge_id, &scores)
+            } else {
+                occlusion_of_scores(self.cfg.occlusion_blend, &fused, &edge_id, &scores)
+            };
             l.regions = regions;
             l.labels = labels;
             l.edge_id = edge_id;

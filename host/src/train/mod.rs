@@ -47,6 +47,8 @@ pub struct TrainParams {
     pub fusion: FusionMode,
     /// The baseline: proposals on the fused edges, no superpixels or occlusion classifier.
     pub plain_edges: bool,
+    /// The release blend's U from the ultrametric contour map (CONF flags bit 1).
+    pub ucm_contours: bool,
     /// Ridge penalty of the occlusion classifier.
     pub ridge_gamma: f64,
     /// Regression forest.
@@ -72,6 +74,7 @@ impl Default for TrainParams {
             shifts: Vec::new(),
             fusion: FusionMode::FarToNear,
             plain_edges: false,
+            ucm_contours: false,
             ridge_gamma: 1.0,
             forest: regressor::ForestParams::default(),
             prior_bands: 3,
@@ -232,6 +235,7 @@ pub fn train(
     let mut conf = PipelineConfig::new(w as usize, h as usize, camera, params.fusion, &frames_k)
         .map_err(|e| anyhow::anyhow!("layers: {e}"))?;
     conf.plain_edges = params.plain_edges;
+    conf.ucm_contours = params.ucm_contours;
     let mut conf_bytes = vec![0u8; 128];
     let n = conf.encode(&mut conf_bytes).context("encoding CONF")?;
     conf_bytes.truncate(n);

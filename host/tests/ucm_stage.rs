@@ -1,0 +1,372 @@
+//! The ultrametric contour map stage (`tod_core::ucm`, CONF flags bit 1): a hand-built
+//! three-region case, the fixed-point merging against the f64 reference on real layer data
+//! (synthetic frames through the detector, stages captured by the observer), the ultrametric
+//! property, and random inputs that must never panic.
+
+use proptest::prelude::*;
+use tod_core::atomic_edges::{self, AtomicEdge};
+use tod_core::bundle::Bundle;
+use tod_core::config::{Camera, FusionMode, PipelineConfig};
+use tod_core::detector::{self, DetectorConfig, Models, Output, Stage};
+use tod_core::layers::LayerFrame;
+use tod_core::prob_map::ScoredBox;
+use tod_core::ucm::{self, contours, mean_strength, paint, scratch_len};
+use tod_core::{Error, ImageView, Rect};
+use tod_host::bundle::BundleWriter;
+use tod_host::reference::ucm as reference;
+use tod_host::synth::{self, config::SynthConfig, FrameId, Split};
+use tod_host::train::size_prior;
+
+fn core_levels(regions: usize, table: &[AtomicEdge], strength: &[u16]) -> Vec<u16> {
+    let mut s = vec![0u8; scratch_len(regions, table.len())];
+    let mut l = vec![0u16; table.len()];
+    contours(regions, table, strength, &mut s, &mut l).unwrap();
+    l
+}
+
+fn core_strength(map: &[u16], ids: &[u16], w: usize, h: usize, e: usize) -> Vec<u16> {
+    let mut s = vec![0u8; scratch_len(0, e)];
+    let mut out = vec![0u16; e];
+    mean_strength(
+        ImageView::new(map, w, h).unwrap(),
+        ImageView::new(ids, w, h).unwrap(),
+        &mut s,
+        &mut out,
+    )
+    .unwrap();
+    out
+}
+
+fn find(p: &mut [usize], mut i: usize) -> usize {
+    while p[i] != i {
+        p[i] = p[p[i]];
+        i = p[i];
+    }
+    i
+}
+
+/// Thresholding at every level closes the contours: no edge above t separates two regions
+/// that edges at or below t already connect.
+fn ultrametric<T: PartialOrd + Copy>(regions: usize, t: &[AtomicEdge], l: &[T]) -> bool {
+    l.iter().all(|&th| {
+        let mut p: Vec<usize> = (0..regions).collect();
+        for (x, &lv) in t.iter().zip(l) {
+            if lv <= th {
+                let (a, b) = (find(&mut p, x.a.into()), find(&mut p, x.b.into()));
+                p[a] = b;
+            }
+        }
+        t.iter()
+            .zip(l)
+            .filter(|&(_, &lv)| lv > th)
+            .all(|(x, _)| find(&mut p, x.a.into()) != find(&mut p, x.b.into()))
+    })
+}
+
+/// A | B on top of C. Atomic edges (flat edge map: the left and upper pixel is marked):
+/// 1 = A-B (2 px), 2 = A-C (2 px), 3 = B-C (3 px). Strength map on those pixels: edge 1
+/// {1000, 3000} → 2000, edge 2 {9000, 9000} → 9000, edge 3 {6000, 6000, 6001} → 6000.33
+/// (6000 in Q0.16). A+B merge first at 2000; AB-C then has mean (2·9000 + 3·6000)/5 = 7200
+/// (float: (18000 + 18001)/5 = 7200.2).
+#[test]
+fn three_regions_by_hand() {
+    let rows = ["AAABBB", "AAABBB", "AAACCC", "AAACCC"];
+    let (w, h) = (6, 4);
+    let labels: Vec<u16> = rows
+        .iter()
+        .flat_map(|r| r.bytes().map(|b| u16::from(b - b'A')))
+        .collect();
+    let zeros = vec![0u16; w * h];
+    let mut s = vec![0u8; atomic_edges::scratch_len(w, h, 3)];
+    let mut ids = vec![0u16; w * h];
+    let mut table = vec![AtomicEdge::default(); 8];
+    let c = atomic_edges::extract(
+        ImageView::new(&labels, w, h).unwrap(),
+        3,
+        ImageView::new(&zeros, w, h).unwrap(),
+        &mut s,
+        &mut ids,
+        &mut table,
+    )
+    .unwrap();
+    table.truncate(c.count);
+    assert_eq!(
+        ids,
+        [0, 0, 1, 0, 0, 0, 0, 0, 1, 3, 3, 3, 0, 0, 2, 0, 0, 0, 0, 0, 2, 0, 0, 0]
+    );
+    let mut map = vec![0u16; w * h];
+    for (i, v) in [
+        (2, 1000),
+        (8, 3000),
+        (14, 9000),
+        (20, 9000),
+        (9, 6000),
+        (10, 6000),
+        (11, 6001),
+    ] {
+        map[i] = v;
+    }
+    let st = core_strength(&map, &ids, w, h, 3);
+    assert_eq!(st, [2000, 9000, 6000]);
+    let l = core_levels(3, &table, &st);
+    assert_eq!(l, [2000, 7200, 7200]);
+    let mut px = vec![0u16; w * h];
+    paint(ImageView::new(&ids, w, h).unwrap(), &l, &mut px).unwrap();
+    assert_eq!(px[2], 2000);
+    assert_eq!(px[14], 7200);
+    assert_eq!(px[9], 7200);
+    assert_eq!(px[0], 0);
+
+    let fl = reference::contours(3, &table, &reference::mean_strength(&map, &ids, 3));
+    let want = [2000.0, 7200.2, 7200.2];
+    for (a, b) in fl.iter().zip(want) {
+        assert!((a * 65536.0 - b).abs() < 1e-9, "{fl:?}");
+    }
+    let u = reference::ucm_map(3, &table, &map, &ids);
+    assert!((u[9] * 65536.0 - 7200.2).abs() < 1e-9);
+}
+
+/// A partial bundle (no classifier, no regressor) at 512x256 with two layers: the detector
+/// runs up to the occlusion features, which is where the UCM's inputs are.
+fn partial_bundle() -> Vec<u8> {
+    let (w, h) = (512usize, 256usize);
+    let cam = Camera {
+        focal_q16: 565 << 16,
+        height_mm: 1200,
+        horizon_q16: 100 << 16,
+    };
+    let layers = [
+        LayerFrame {
+            rect: Rect::new(0, 60, 512, 196),
+            shift: 0,
+        },
+        LayerFrame {
+            rect: Rect::new(128, 80, 256, 80),
+            shift: 1,
+        },
+    ];
+    let mut conf = PipelineConfig::new(w, h, cam, FusionMode::FarToNear, &layers).unwrap();
+    conf.ucm_contours = true;
+    let mut cb = vec![0u8; 128];
+    let n = conf.encode(&mut cb).unwrap();
+    cb.truncate(n);
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let edges = std::fs::read(root.join("models/edges-bsds-small.todm")).unwrap();
+    let edgf = Bundle::parse(&edges)
+        .unwrap()
+        .section(tod_core::edge_forest::model::TAG)
+        .unwrap()
+        .to_vec();
+    let boxes = [
+        (Rect::new(200, 120, 20, 16), h),
+        (Rect::new(100, 180, 60, 40), h),
+    ];
+    let prior = size_prior::encode(&size_prior::learn(&boxes, 2, size_prior::RELEASE_MARGIN));
+    let mut wr = BundleWriter::new();
+    wr.section(tod_core::config::TAG, cb).unwrap();
+    wr.section(tod_core::edge_forest::model::TAG, edgf).unwrap();
+    wr.section(tod_core::proposals::prior::PRIOR_TAG, prior)
+        .unwrap();
+    wr.finish().unwrap()
+}
+
+/// One layer's UCM inputs as the detector showed them.
+struct LayerData {
+    w: usize,
+    h: usize,
+    fused: Vec<u16>,
+    regions: usize,
+    edge_id: Vec<u16>,
+    table: Vec<AtomicEdge>,
+}
+
+fn layers_of(models: &Models<'_>, cfg: &DetectorConfig, rgb: &[[u8; 3]]) -> Vec<LayerData> {
+    let c = &models.config;
+    let (w, h) = (c.width, c.height);
+    let mut scratch = vec![0u8; detector::scratch_len(models, cfg)];
+    let mut prob = vec![0u16; w * h];
+    let mut boxes = vec![ScoredBox::default(); cfg.prob.max_kept];
+    let mut out: Vec<LayerData> = c
+        .layers()
+        .iter()
+        .map(|l| {
+            let (w, h) = l.working_size();
+            LayerData {
+                w,
+                h,
+                fused: Vec::new(),
+                regions: 0,
+                edge_id: Vec::new(),
+                table: Vec::new(),
+            }
+        })
+        .collect();
+    let flat = |v: &ImageView<'_, u16>| v.rows().flatten().copied().collect::<Vec<u16>>();
+    detector::detect(
+        models,
+        cfg,
+        ImageView::new(rgb, w, h).unwrap(),
+        None,
+        &mut scratch,
+        Output {
+            prob: &mut prob,
+            boxes: &mut boxes,
+        },
+        &mut |s| match s {
+            Stage::Fused { layer, edges } => out[*layer].fused = flat(edges),
+            Stage::Superpixels { layer, regions, .. } => out[*layer].regions = *regions,
+            Stage::AtomicEdges {
+                layer,
+                edge_id,
+                table,
+            } => {
+                out[*layer].edge_id = flat(edge_id);
+                out[*layer].table = table.to_vec();
+            }
+            _ => {}
+        },
+    )
+    .unwrap();
+    out
+}
+
+/// Core against float on the layers of synthetic frames: per atomic edge, the level
+/// difference in Q0.16 LSB. The core rounds each edge's mean strength and each pair's mean to
+/// Q0.16, so equal-looking pairs may merge in another order than in f64; most edges agree to
+/// a rounding, a few take another path through the tree.
+#[test]
+fn core_matches_float_on_real_layers() {
+    let bundle = partial_bundle();
+    let models = Models::partial(&bundle).unwrap();
+    let cfg = DetectorConfig::default();
+    let sc = SynthConfig::default();
+    let (mut edges, mut within1, mut within16) = (0usize, 0usize, 0usize);
+    let (mut max, mut sum) = (0.0f64, 0.0f64);
+    for index in 0..3 {
+        let f = synth::render_frame(
+            &sc,
+            512,
+            256,
+            5,
+            FrameId {
+                split: Split::Test,
+                index,
+            },
+        );
+        let rgb: Vec<[u8; 3]> = f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect();
+        for (k, l) in layers_of(&models, &cfg, &rgb).iter().enumerate() {
+            let e = l.table.len();
+            assert!(e > 100, "frame {index} layer {k}: {e} atomic edges");
+            let st = core_strength(&l.fused, &l.edge_id, l.w, l.h, e);
+            let fixed = core_levels(l.regions, &l.table, &st);
+            let fst = reference::mean_strength(&l.fused, &l.edge_id, e);
+            let float = reference::contours(l.regions, &l.table, &fst);
+            assert!(
+                ultrametric(l.regions, &l.table, &fixed),
+                "fixed {index}/{k}"
+            );
+            assert!(
+                ultrametric(l.regions, &l.table, &float),
+                "float {index}/{k}"
+            );
+            // The strengths themselves: one rounding.
+            for (&a, &b) in st.iter().zip(&fst) {
+                assert!((f64::from(a) - b * 65536.0).abs() <= 0.5 + 1e-9);
+            }
+            for (&a, &b) in fixed.iter().zip(&float) {
+                let d = (f64::from(a) - b * 65536.0).abs();
+                max = max.max(d);
+                sum += d;
+                within1 += usize::from(d <= 1.0);
+                within16 += usize::from(d <= 16.0);
+            }
+            edges += e;
+            println!(
+                "frame {index} layer {k}: {} regions, {e} atomic edges",
+                l.regions
+            );
+        }
+    }
+    let (f1, f16) = (
+        within1 as f64 / edges as f64,
+        within16 as f64 / edges as f64,
+    );
+    println!(
+        "{edges} edges: mean |fixed - float| {:.3} LSB, max {max:.1} LSB, {:.4} within 1 LSB, \
+         {:.4} within 16 LSB",
+        sum / edges as f64,
+        f1,
+        f16
+    );
+    assert!(f1 >= MIN_WITHIN_1, "{f1}");
+    assert!(f16 >= MIN_WITHIN_16, "{f16}");
+    assert!(sum / edges as f64 <= MAX_MEAN_LSB);
+}
+
+/// Bounds of [`core_matches_float_on_real_layers`], set just below what it measures (3
+/// frames, 5543 edges: 0.9876 within 1 LSB, 0.9888 within 16, mean 5.72 LSB, max 10611 LSB
+/// where a tie broken differently sends a subtree through another merge order).
+const MIN_WITHIN_1: f64 = 0.98;
+const MIN_WITHIN_16: f64 = 0.98;
+const MAX_MEAN_LSB: f64 = 8.0;
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    /// Random label maps through the atomic edges: both UCMs are ultrametric and within the
+    /// strengths' range; the core never panics.
+    #[test]
+    fn random_label_maps_are_ultrametric(w in 1usize..14, h in 1usize..14, regions in 1usize..9,
+                                         seed in any::<u64>()) {
+        let mut x = seed | 1;
+        let mut next = || { x ^= x << 13; x ^= x >> 7; x ^= x << 17; x };
+        let labels: Vec<u16> = (0..w * h).map(|_| (next() % regions as u64) as u16).collect();
+        let map: Vec<u16> = (0..w * h).map(|_| next() as u16).collect();
+        let mut s = vec![0u8; atomic_edges::scratch_len(w, h, regions)];
+        let mut ids = vec![0u16; w * h];
+        let mut table = vec![AtomicEdge::default(); 64];
+        let c = atomic_edges::extract(
+            ImageView::new(&labels, w, h).unwrap(), regions,
+            ImageView::new(&map, w, h).unwrap(), &mut s, &mut ids, &mut table).unwrap();
+        table.truncate(c.count);
+        let st = core_strength(&map, &ids, w, h, c.count);
+        let fixed = core_levels(regions, &table, &st);
+        prop_assert!(ultrametric(regions, &table, &fixed));
+        let float = reference::contours(regions, &table,
+            &reference::mean_strength(&map, &ids, c.count));
+        prop_assert!(ultrametric(regions, &table, &float));
+        if let (Some(lo), Some(hi)) = (st.iter().min(), st.iter().max()) {
+            prop_assert!(fixed.iter().all(|v| (lo..=hi).contains(&v)));
+        }
+    }
+
+    /// Arbitrary tables (bad labels, self-loops, repeats, zero lengths) and buffer sizes:
+    /// an error or a result, never a panic.
+    #[test]
+    fn random_tables_never_panic(regions in 0usize..70000,
+                                 edges in proptest::collection::vec(
+                                     (any::<u16>(), any::<u16>(), any::<u32>(), any::<u16>()), 0..60),
+                                 small in 0u16..12, short_levels in any::<bool>(),
+                                 short_scratch in any::<bool>()) {
+        let table: Vec<AtomicEdge> = edges.iter().map(|&(a, b, len, _)| {
+            let (a, b) = if small > 0 { (a % small, b % small) } else { (a, b) };
+            AtomicEdge { a, b, len }
+        }).collect();
+        let st: Vec<u16> = edges.iter().map(|e| e.3).collect();
+        let r = if small > 0 { regions % (usize::from(small) + 2) } else { regions };
+        let need = scratch_len(r.min(65535), table.len());
+        let mut s = vec![0u8; if short_scratch { need / 2 } else { need }];
+        let mut l = vec![0u16; if short_levels { table.len() / 2 } else { table.len() }];
+        match contours(r, &table, &st, &mut s, &mut l) {
+            Ok(c) => {
+                prop_assert!(c.merges < r.max(1));
+                prop_assert!(ultrametric(r, &table, &l));
+            }
+            Err(e) => {
+                let known = matches!(e, Error::ParameterOutOfRange | Error::BufferTooSmall { .. });
+                prop_assert!(known, "{:?}", e);
+            }
+        }
+        let _ = ucm::UcmCount::default();
+    }
+}
