@@ -10,11 +10,12 @@ use tod_core::config::{Camera, FusionMode, PipelineConfig};
 use tod_core::detector::{self, DetectorConfig, Models, Output, Stage};
 use tod_core::layers::LayerFrame;
 use tod_core::prob_map::ScoredBox;
-use tod_core::ucm::{self, contours, mean_strength, paint, scratch_len};
+use tod_core::ucm::{contours, mean_strength, paint, scratch_len};
 use tod_core::{Error, ImageView, Rect};
 use tod_host::bundle::BundleWriter;
 use tod_host::reference::ucm as reference;
 use tod_host::synth::{self, config::SynthConfig, FrameId, Split};
+use tod_host::train::occlusion as occ_train;
 use tod_host::train::size_prior;
 
 fn core_levels(regions: usize, table: &[AtomicEdge], strength: &[u16]) -> Vec<u16> {
@@ -126,9 +127,10 @@ fn three_regions_by_hand() {
     assert!((u[9] * 65536.0 - 7200.2).abs() < 1e-9);
 }
 
-/// A partial bundle (no classifier, no regressor) at 512x256 with two layers: the detector
-/// runs up to the occlusion features, which is where the UCM's inputs are.
-fn partial_bundle() -> Vec<u8> {
+/// A partial bundle (no regressor; with `occlusion` a toy-trained classifier, else none) at
+/// 512x256 with two layers: the detector runs up to the occlusion features, or with the
+/// classifier up to the occlusion maps.
+fn partial_bundle(ucm_contours: bool, occlusion: bool) -> Vec<u8> {
     let (w, h) = (512usize, 256usize);
     let cam = Camera {
         focal_q16: 565 << 16,
@@ -146,7 +148,7 @@ fn partial_bundle() -> Vec<u8> {
         },
     ];
     let mut conf = PipelineConfig::new(w, h, cam, FusionMode::FarToNear, &layers).unwrap();
-    conf.ucm_contours = true;
+    conf.ucm_contours = ucm_contours;
     let mut cb = vec![0u8; 128];
     let n = conf.encode(&mut cb).unwrap();
     cb.truncate(n);
@@ -167,6 +169,14 @@ fn partial_bundle() -> Vec<u8> {
     wr.section(tod_core::edge_forest::model::TAG, edgf).unwrap();
     wr.section(tod_core::proposals::prior::PRIOR_TAG, prior)
         .unwrap();
+    if occlusion {
+        let samples: Vec<_> = (0..4)
+            .map(|s| occ_train::scene_sample(&occ_train::toy_scene(s, 96, 64)).unwrap())
+            .collect();
+        let model = occ_train::train(&samples, 1.0).unwrap();
+        wr.section(tod_core::occlusion::TAG, occ_train::encode(&model))
+            .unwrap();
+    }
     wr.finish().unwrap()
 }
 
@@ -178,6 +188,8 @@ struct LayerData {
     regions: usize,
     edge_id: Vec<u16>,
     table: Vec<AtomicEdge>,
+    features: Vec<[i32; tod_core::occlusion::FEATURES]>,
+    occlusion: Vec<u16>,
 }
 
 fn layers_of(models: &Models<'_>, cfg: &DetectorConfig, rgb: &[[u8; 3]]) -> Vec<LayerData> {
@@ -198,6 +210,8 @@ fn layers_of(models: &Models<'_>, cfg: &DetectorConfig, rgb: &[[u8; 3]]) -> Vec<
                 regions: 0,
                 edge_id: Vec::new(),
                 table: Vec::new(),
+                features: Vec::new(),
+                occlusion: Vec::new(),
             }
         })
         .collect();
@@ -223,6 +237,10 @@ fn layers_of(models: &Models<'_>, cfg: &DetectorConfig, rgb: &[[u8; 3]]) -> Vec<
                 out[*layer].edge_id = flat(edge_id);
                 out[*layer].table = table.to_vec();
             }
+            Stage::OcclusionFeatures { layer, features } => {
+                out[*layer].features = features.to_vec()
+            }
+            Stage::Occlusion { layer, map } => out[*layer].occlusion = flat(map),
             _ => {}
         },
     )
@@ -236,7 +254,7 @@ fn layers_of(models: &Models<'_>, cfg: &DetectorConfig, rgb: &[[u8; 3]]) -> Vec<
 /// a rounding, a few take another path through the tree.
 #[test]
 fn core_matches_float_on_real_layers() {
-    let bundle = partial_bundle();
+    let bundle = partial_bundle(true, false);
     let models = Models::partial(&bundle).unwrap();
     let cfg = DetectorConfig::default();
     let sc = SynthConfig::default();
@@ -310,6 +328,106 @@ const MIN_WITHIN_1: f64 = 0.98;
 const MIN_WITHIN_16: f64 = 0.98;
 const MAX_MEAN_LSB: f64 = 8.0;
 
+fn test_frame(index: u64) -> Vec<[u8; 3]> {
+    let f = synth::render_frame(
+        &SynthConfig::default(),
+        512,
+        256,
+        5,
+        FrameId {
+            split: Split::Test,
+            index,
+        },
+    );
+    f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect()
+}
+
+/// The detector's release blend: with the flag, its occlusion map is exactly
+/// `fuse_with_ucm(O, UCM)` of its own stages; without it, `fuse_with_ucm(O, E on the
+/// boundary)` as before, and every stage up to the occlusion features is the same either way.
+/// The float reference's blend on the same inputs agrees to a small bound.
+#[test]
+fn detector_blends_the_ucm_behind_the_flag() {
+    let cfg = DetectorConfig::default();
+    let (with, without) = (partial_bundle(true, true), partial_bundle(false, true));
+    let (mw, mo) = (
+        Models::partial(&with).unwrap(),
+        Models::partial(&without).unwrap(),
+    );
+    let model = mw.occlusion.unwrap();
+    let (mut worst, mut changed) = (0.0f64, 0usize);
+    for index in 0..2 {
+        let rgb = test_frame(index);
+        for (l, b) in layers_of(&mw, &cfg, &rgb)
+            .iter()
+            .zip(layers_of(&mo, &cfg, &rgb))
+        {
+            assert_eq!(l.fused, b.fused);
+            assert_eq!(l.table, b.table);
+            assert_eq!(l.features, b.features);
+            let (w, h) = (l.w, l.h);
+            let e = l.table.len();
+            let mut scores = vec![0u16; e];
+            tod_core::occlusion::score(&model, &l.features, &mut scores).unwrap();
+            let o: Vec<u16> = l
+                .edge_id
+                .iter()
+                .map(|&id| usize::from(id).checked_sub(1).map_or(0, |k| scores[k]))
+                .collect();
+            let levels = core_levels(
+                l.regions,
+                &l.table,
+                &core_strength(&l.fused, &l.edge_id, w, h, e),
+            );
+            let mut u = vec![0u16; w * h];
+            paint(ImageView::new(&l.edge_id, w, h).unwrap(), &levels, &mut u).unwrap();
+            let fuse = |u: &[u16]| {
+                let mut out = vec![0u16; w * h];
+                tod_core::occlusion::fuse_with_ucm(
+                    ImageView::new(&o, w, h).unwrap(),
+                    ImageView::new(u, w, h).unwrap(),
+                    &mut out,
+                )
+                .unwrap();
+                out
+            };
+            assert_eq!(l.occlusion, fuse(&u));
+            let e_on: Vec<u16> = l
+                .fused
+                .iter()
+                .zip(&l.edge_id)
+                .map(|(&v, &id)| if id > 0 { v } else { 0 })
+                .collect();
+            assert_eq!(b.occlusion, fuse(&e_on));
+            changed += l
+                .occlusion
+                .iter()
+                .zip(&b.occlusion)
+                .filter(|(x, y)| x != y)
+                .count();
+            // Float blend on the same stages and the core's scores.
+            let fs: Vec<f64> = scores.iter().map(|&s| f64::from(s) / 65536.0).collect();
+            let fu = reference::ucm_map(l.regions, &l.table, &l.fused, &l.edge_id);
+            let fo = tod_host::reference::pipeline::release_with_ucm(&fu, &l.edge_id, &fs);
+            let d = l
+                .occlusion
+                .iter()
+                .zip(&fo)
+                .map(|(&a, &b)| (f64::from(a) / 65535.0 - b).abs())
+                .sum::<f64>()
+                / (w * h) as f64;
+            worst = worst.max(d);
+        }
+    }
+    println!("{changed} occlusion pixels changed by the flag; worst layer mean |core - float| {worst:.2e}");
+    assert!(changed > 1000);
+    assert!(worst <= MAX_BLEND_MEAN, "{worst}");
+}
+
+/// Bound of [`detector_blends_the_ucm_behind_the_flag`] (per-layer mean over pixels; 2 frames
+/// x 2 layers measure 2.85e-5: the core's rounded strengths and merge ties).
+const MAX_BLEND_MEAN: f64 = 5e-5;
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(200))]
 
@@ -367,6 +485,5 @@ proptest! {
                 prop_assert!(known, "{:?}", e);
             }
         }
-        let _ = ucm::UcmCount::default();
     }
 }
