@@ -274,8 +274,8 @@ pub fn contours(
     )
 }
 
-/// [`contours`] with a pair table of `slots` slots (a power of two above the edge count;
-/// tests use small ones to exercise the rebuild).
+/// [`contours`] with a pair table of `slots` slots (a power of two, at least 2 and above the
+/// edge count; tests use small ones to exercise the rebuild).
 fn contours_in(
     regions: usize,
     table: &[AtomicEdge],
@@ -285,7 +285,7 @@ fn contours_in(
     slots: usize,
 ) -> Result<UcmCount, Error> {
     let e = table.len();
-    if !slots.is_power_of_two() || slots <= e || slots > table_slots(e) {
+    if !slots.is_power_of_two() || slots < 2 || slots <= e || slots > table_slots(e) {
         return Err(Error::ParameterOutOfRange);
     }
     if regions == 0 || regions > MAX_REGIONS || e > MAX_EDGES || strength.len() < e {
@@ -598,6 +598,19 @@ mod tests {
             contours(4, &t, &[0, 0], &mut s[..short], &mut l),
             Err(Error::BufferTooSmall { .. })
         ));
+        // Pair tables that cannot hold the records, or are not a power of two.
+        for slots in [1, 2, 3, 16] {
+            assert_eq!(
+                contours_in(4, &t, &[0, 0], &mut s, &mut l, slots),
+                Err(Error::ParameterOutOfRange),
+                "{slots}"
+            );
+        }
+        assert_eq!(
+            contours_in(1, &[], &[], &mut s, &mut [], 1),
+            Err(Error::ParameterOutOfRange)
+        );
+        assert!(contours_in(4, &t, &[0, 0], &mut s, &mut l, 4).is_ok());
     }
 
     #[test]
