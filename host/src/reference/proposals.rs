@@ -74,6 +74,8 @@ pub struct FloatBox {
 
 struct Group {
     m: f64,
+    /// `m` as the exact sum of its pixels' [`exact`] magnitudes.
+    mx: i128,
     cx: f64,
     cy: f64,
     px: usize,
@@ -104,17 +106,30 @@ struct Search<'a> {
     h: usize,
     lab: Vec<usize>,
     groups: Vec<Group>,
-    gi: Vec<f64>,
-    pi: Vec<f64>,
+    gi: Vec<i128>,
+    pi: Vec<i128>,
     c: &'a FloatConfig,
 }
 
+/// Scale of the exact magnitudes: 2^64 per unit of edge strength.
+const EXACT_ONE: f64 = 18_446_744_073_709_551_616.0;
+
+/// An edge magnitude (or a weighted group magnitude) in units of 2^-64, for sums that are
+/// exact: the core's integer sums do not depend on the order of their terms, so two boxes
+/// holding the same pixels score the same there and ties are broken by position; f64 sums
+/// taken in box-dependent order (integral-image corners, a group set) would break such ties
+/// by their rounding instead.
+fn exact(v: f64) -> i128 {
+    (v * EXACT_ONE).round() as i128
+}
+
 impl Search<'_> {
-    fn sum(ii: &[f64], w1: usize, x0: usize, y0: usize, x1: usize, y1: usize) -> f64 {
+    fn sum(ii: &[i128], w1: usize, x0: usize, y0: usize, x1: usize, y1: usize) -> i128 {
         ii[y1 * w1 + x1] - ii[y0 * w1 + x1] - ii[y1 * w1 + x0] + ii[y0 * w1 + x0]
     }
 
-    fn bound(&self, b: (usize, usize, usize, usize)) -> f64 {
+    /// Anchored group magnitude minus the inner-box magnitude, exact.
+    fn bound(&self, b: (usize, usize, usize, usize)) -> i128 {
         let (x0, y0, x1, y1) = b;
         let (bw, bh) = (x1 - x0, y1 - y0);
         let (iw, ih) = (bw / 2, bh / 2);
@@ -129,7 +144,7 @@ impl Search<'_> {
 
     fn score(&self, b: (usize, usize, usize, usize)) -> f64 {
         let ub = self.bound(b);
-        if ub <= 0.0 {
+        if ub <= 0 {
             return 0.0;
         }
         let (x0, y0, x1, y1) = (b.0, b.1, b.2 - 1, b.3 - 1);
@@ -165,15 +180,24 @@ impl Search<'_> {
                 }
             }
         }
-        let sub: f64 = q
+        // Weight 1 (groups on the ring) subtracts the group's exact magnitude, so that it
+        // cancels its share of `ub` exactly.
+        let sub: i128 = q
             .iter()
             .filter(|(&g, _)| {
                 let gr = &self.groups[g];
                 gr.px >= b.0 && gr.px < b.2 && gr.py >= b.1 && gr.py < b.3
             })
-            .map(|(&g, &v)| v * self.groups[g].m)
+            .map(|(&g, &v)| {
+                let mx = self.groups[g].mx;
+                if v == 1.0 {
+                    mx
+                } else {
+                    (v * mx as f64).round() as i128
+                }
+            })
             .sum();
-        (ub - sub).max(0.0) / self.norm(b)
+        (ub - sub).max(0) as f64 / EXACT_ONE / self.norm(b)
     }
 
     fn refine(
@@ -316,6 +340,7 @@ pub fn propose_float(
     let mut map = vec![0usize; mass.len()];
     let mut groups: Vec<Group> = vec![Group {
         m: 0.0,
+        mx: 0,
         cx: 0.0,
         cy: 0.0,
         px: 0,
@@ -335,6 +360,7 @@ pub fn propose_float(
             map[r] = groups.len();
             groups.push(Group {
                 m: 0.0,
+                mx: 0,
                 cx: 0.0,
                 cy: 0.0,
                 px: 0,
@@ -351,6 +377,7 @@ pub fn propose_float(
         let (x, y, e) = (p % w, p / w, edges[p]);
         let gr = &mut groups[g];
         gr.m += e;
+        gr.mx += exact(e);
         gr.bb = (
             gr.bb.0.min(x),
             gr.bb.1.min(y),
@@ -407,18 +434,18 @@ pub fn propose_float(
     }
     // Integral images.
     let w1 = w + 1;
-    let mut gi = vec![0.0; w1 * (h + 1)];
-    let mut pi = vec![0.0; w1 * (h + 1)];
+    let mut gi = vec![0i128; w1 * (h + 1)];
+    let mut pi = vec![0i128; w1 * (h + 1)];
     for g in &groups[1..] {
-        gi[(g.py + 1) * w1 + g.px + 1] += g.m;
+        gi[(g.py + 1) * w1 + g.px + 1] += g.mx;
     }
     for y in 0..h {
-        let (mut rg, mut rp) = (0.0, 0.0);
+        let (mut rg, mut rp) = (0i128, 0i128);
         for x in 0..w {
             let at = (y + 1) * w1 + x + 1;
             rg += gi[at];
             if lab[y * w + x] != 0 {
-                rp += edges[y * w + x];
+                rp += exact(edges[y * w + x]);
             }
             gi[at] = gi[at - w1] + rg;
             pi[at] = pi[at - w1] + rp;
@@ -475,7 +502,7 @@ pub fn propose_float(
                 }
                 for x0 in (0..=w - bw).step_by(cs) {
                     let b = (x0, y0, x0 + bw, y0 + bh);
-                    if s.bound(b) / s.norm(b) <= c.min_score {
+                    if s.bound(b) as f64 / EXACT_ONE / s.norm(b) <= c.min_score {
                         continue;
                     }
                     let v = s.score(b);
@@ -510,6 +537,8 @@ pub fn propose_float(
             .total_cmp(&a.score)
             .then(a.rect.y.cmp(&b.rect.y))
             .then(a.rect.x.cmp(&b.rect.x))
+            .then(a.rect.h.cmp(&b.rect.h))
+            .then(a.rect.w.cmp(&b.rect.w))
     });
     let mut beta = c.beta;
     let mut kept: Vec<FloatBox> = Vec::new();
