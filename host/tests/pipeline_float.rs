@@ -16,6 +16,7 @@ use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use tod_core::atomic_edges::AtomicEdge;
 use tod_core::detector::{self, DetectorConfig, Models, Output, Stage};
+use tod_core::edge_forest::orient;
 use tod_core::prob_map::ScoredBox;
 use tod_core::proposals::Proposal;
 use tod_core::superpixels::SuperpixelConfig;
@@ -183,6 +184,16 @@ struct Figures {
     iso_sp_asa: f64,
     iso_occlusion: (f64, f64),
     iso_props: (usize, usize),
+    // The float edge-box search on exactly the core's input (its occlusion map and its
+    // orientation), per frame over the layers: (core boxes, float boxes, float boxes whose
+    // rectangle is one of the core's, list positions holding the same rectangle), and the
+    // largest score difference of a float box and the core's box of the same rectangle.
+    same_input_props: (usize, usize, usize, usize),
+    same_input_score: f64,
+    // Scores of the core's boxes, float features and forest on the float chain's frame map:
+    // summed absolute difference, boxes, boxes moved by more than 1e-3 (a flipped split; a
+    // leaf step of one of the 8 trees is ~0.07).
+    score_chain_sum: (f64, usize, usize),
     iso_prob: (f64, f64),
     // Strong (map-summed) and ranked box counts, core and float chain.
     strong: (usize, usize),
@@ -296,6 +307,45 @@ fn figures(
         let (a, b) = matched(&fr, &cr, 100);
         ip_hit += a;
         ip_tot += b;
+        // The search alone on the same input: the core's occlusion map in its own units
+        // (Q0.16 / 65536, so the `edge_min_mag` test decides alike) and its orientation.
+        let view = ImageView::new(&c.occlusion[i], ww, wh).unwrap();
+        let mut os = vec![0u8; orient::scratch_len(ww, wh)];
+        let mut o16 = vec![0u16; ww * wh];
+        orient::orientation(view, &mut os, &mut o16).unwrap();
+        let e: Vec<f64> = c.occlusion[i]
+            .iter()
+            .map(|&v| f64::from(v) / 65536.0)
+            .collect();
+        let o: Vec<f64> = o16
+            .iter()
+            .map(|&v| f64::from(v) * std::f64::consts::PI / 65536.0)
+            .collect();
+        let fb = propose_float(
+            &FloatConfig::from(&cfg.edge_boxes),
+            &e,
+            &o,
+            (ww, wh),
+            &l.frame,
+            Some(&models.prior),
+            cfg.proposals_per_layer,
+        );
+        let cp = &c.proposals[i];
+        let t = &mut g.same_input_props;
+        t.0 += cp.len();
+        t.1 += fb.len();
+        for b in &fb {
+            if let Some(p) = cp.iter().find(|p| p.rect() == b.rect) {
+                t.2 += 1;
+                let d = (b.score - f64::from(p.score) / 65536.0).abs();
+                g.same_input_score = g.same_input_score.max(d);
+            }
+        }
+        t.3 += fb
+            .iter()
+            .zip(cp)
+            .filter(|(b, p)| b.rect == p.rect())
+            .count();
         let fr: Vec<Rect> = l.proposals.iter().map(|b| b.rect).collect();
         let cr: Vec<Rect> = c.proposals[i].iter().map(|b| b.rect()).collect();
         let (a, b) = matched(&fr, &cr, 100);
@@ -342,6 +392,18 @@ fn figures(
             .map(|x| float_regressor::predict(&fm.regressor, x))
             .collect();
         *out = err(core_scores.iter().copied(), &s);
+        if std::ptr::eq(map, &f.frame_occlusion) {
+            let d: Vec<f64> = core_scores
+                .iter()
+                .zip(&s)
+                .map(|(a, b)| (a - b).abs())
+                .collect();
+            g.score_chain_sum = (
+                d.iter().sum(),
+                d.len(),
+                d.iter().filter(|&&x| x > 1e-3).count(),
+            );
+        }
     }
     g.prob = err(c.prob.iter().map(|&v| f64::from(v) / 65535.0), &f.prob);
     // The ranking and the map alone: the core's boxes and scores, the background from the
@@ -363,6 +425,46 @@ fn figures(
     g.strong = (c.strong, f.strong);
     g.ranked = (c.ranked.len(), f.ranked.len());
     g
+}
+
+/// Pooled over the frames: the edge-box search on the core's own input (share of float boxes
+/// whose rectangle is one of the core's, of the larger list; share of list positions holding
+/// the same rectangle; largest score difference of equal rectangles) and the chain's scores of
+/// the core's boxes (mean absolute difference over every box, boxes moved by more than 1e-3).
+struct Pooled {
+    same_rects: f64,
+    same_positions: f64,
+    same_score: f64,
+    score_mean: f64,
+    score_moved: usize,
+}
+
+fn pooled(fig: &[&Figures]) -> Pooled {
+    let (mut c, mut f, mut same, mut pos) = (0, 0, 0, 0);
+    let (mut sum, mut boxes, mut moved) = (0.0, 0, 0);
+    let mut score = 0.0f64;
+    for g in fig {
+        let t = g.same_input_props;
+        (c, f, same, pos) = (c + t.0, f + t.1, same + t.2, pos + t.3);
+        score = score.max(g.same_input_score);
+        sum += g.score_chain_sum.0;
+        boxes += g.score_chain_sum.1;
+        moved += g.score_chain_sum.2;
+    }
+    let n = c.max(f).max(1) as f64;
+    eprintln!(
+        "edge boxes on the core's map and orientation: core {c} float {f} boxes, {same} float \
+         rectangles among the core's, {pos} list positions equal, score max abs {score:.3e}; \
+         chain scores of the core's {boxes} boxes: mean abs {:.3e}, {moved} moved > 1e-3",
+        sum / boxes.max(1) as f64
+    );
+    Pooled {
+        same_rects: same as f64 / n,
+        same_positions: pos as f64 / n,
+        same_score: score,
+        score_mean: sum / boxes.max(1) as f64,
+        score_moved: moved,
+    }
 }
 
 /// One frame: its figures, the core's and the float's probability map (Q0.16) and ranked
@@ -513,6 +615,7 @@ fn float_chain_matches_the_core() {
         ..TrainParams::default()
     };
     let (runs, worst) = run_both("paper", &params, TRAIN_FRAMES, TEST_FRAMES, 11);
+    let pool = pooled(&runs.iter().map(|r| &r.0).collect::<Vec<_>>());
     // Over the frames: the worst frame's figure (largest mean or max error, smallest floor),
     // box matches pooled.
     let fig: Vec<&Figures> = runs.iter().map(|r| &r.0).collect();
@@ -525,14 +628,37 @@ fn float_chain_matches_the_core() {
             .fold((0, 0), |s, x| (s.0 + x.0, s.1 + x.1));
         a as f64 / b.max(1) as f64
     };
-    // Bounds: the measured figures (release blend of the occlusion map, superpixels sized per
-    // layer, smoothed background, every box ranked) with about 20 % headroom: edges 4.59e-4 /
-    // 0.0162, fused 1.01e-3 / 0.0279, O_k 1.61e-3, frame map 5.90e-4, chain score 6.04e-3,
-    // chain probability 7.98e-4; alone: O_k 4.2e-7 / 1.8e-5, probability 3.6e-6 / 2.88e-5
-    // (the core floors its background band and keeps a one-LSB margin below the ceiling: at
-    // most 2 LSB, the stage's own bound), regressor 0.5 LSB (7.6e-6); superpixels along the
-    // chain 0.966 / 0.968 recall, 0.969 / 0.969 ASA, alone 0.990 / 0.987; float top-100
-    // proposals matched 0.634 pooled, 0.973 alone.
+    // Bounds: the figures measured by `cargo test --release -p tod-host --test pipeline_float
+    // -- --nocapture` (release blend of the occlusion map, superpixels sized per layer,
+    // smoothed background, every box ranked, the tight Edge Boxes with anchor pixels) with
+    // 10-25 % headroom: edges 4.59e-4 / 0.0162, fused 1.01e-3 / 0.0279, O_k 1.61e-3, frame
+    // map 5.90e-4, chain probability 5.82e-4; alone: O_k 4.2e-7 / 1.82e-5, probability 3.58e-6
+    // / 2.56e-5 (the core floors its background band and keeps a one-LSB margin below the
+    // ceiling: at most 2 LSB, the stage's own bound), regressor 0.5 LSB (7.63e-6);
+    // superpixels along the chain 0.966 / 0.968 recall, 0.969 / 0.969 ASA, alone 0.990 /
+    // 0.987; float top-100 proposals matched 0.645 pooled, 0.978 alone.
+    //
+    // Edge Boxes on exactly the core's input (its map and orientation): all 228 float boxes
+    // are core boxes, 223 at the same list position (the other 5 swap places with boxes whose
+    // float scores differ by less than the core's Q16.16 step, so the core ties them and
+    // orders by position), scores within 3.27e-5 (the core truncates sums, square root and
+    // quotient: ~2 LSB). Before the float search summed magnitudes exactly (integers of
+    // 2^-64), its f64 integral-image and group sums broke the core's exact ties by rounding
+    // (measured then: 0.957 alone). "Alone" runs the float search on the float orientation of
+    // the core's map, which differs from the core's by 1e-3 rad on average at edge pixels (the
+    // spec's `+ 1e-5` guard on Oxx, which the core drops, ~70 %; the core's smoothed map
+    // rounded to Q0.16, the rest): the remaining 2 % of "alone".
+    //
+    // The chain's score of the core's boxes on the float frame map: the worst frame's mean
+    // was 6.0e-3 before the Edge Boxes change (anchor pixels, tight boxes) and is 3.74e-2
+    // after; that frame has 2 boxes, one of which moves by 0.075 (one split of the 8 trees
+    // flips). Pooled over all 228 boxes the mean is 4.26e-3 and 13 boxes move by more than
+    // 1e-3; nearly every move is feature 1, the mode of the box's 256-level edge histogram,
+    // which on the small tight boxes (3 px high, a handful of nonzero samples with counts of
+    // 1 or 2) jumps when one pixel's value crosses a 1/256 level. The regressor alone agrees
+    // to 0.5 LSB: the jumps come from the frame maps (mean 5.9e-4 apart, through superpixels
+    // and fused map); with the core's superpixel labels in the float chain they shrink 4x
+    // but the same boxes still move.
     let chain = [
         (
             "working image pixels differing",
@@ -548,23 +674,44 @@ fn float_chain_matches_the_core() {
         (
             "score, regressor alone, max abs",
             most(&|g| g.score_isolated.1),
-            1.5e-5,
+            1e-5,
         ),
-        // Measured 6.0e-3 before this stop's Edge Boxes changes (anchor pixels, tight
-        // boxes), 3.74e-2 after; the cause is not analysed.
-        ("score, chain, mean abs", most(&|g| g.score_chain.0), 4.5e-2),
-        ("probability, chain, mean abs", most(&|g| g.prob.0), 1e-3),
+        (
+            "score, chain, worst frame's mean abs",
+            most(&|g| g.score_chain.0),
+            4.5e-2,
+        ),
+        (
+            "score, chain, mean abs over all boxes",
+            pool.score_mean,
+            5.5e-3,
+        ),
+        (
+            "score, chain, boxes moved > 1e-3",
+            pool.score_moved as f64,
+            16.0,
+        ),
+        ("probability, chain, mean abs", most(&|g| g.prob.0), 7e-4),
+        (
+            "edge boxes, same input, score max abs",
+            pool.same_score,
+            4e-5,
+        ),
         (
             "occlusion O_k alone, mean abs",
             most(&|g| g.iso_occlusion.0),
-            1e-6,
+            5e-7,
         ),
         (
             "occlusion O_k alone, max abs",
             most(&|g| g.iso_occlusion.1),
-            3e-5,
+            2.2e-5,
         ),
-        ("probability alone, mean abs", most(&|g| g.iso_prob.0), 5e-6),
+        (
+            "probability alone, mean abs",
+            most(&|g| g.iso_prob.0),
+            4.3e-6,
+        ),
         (
             "probability alone, max abs",
             most(&|g| g.iso_prob.1),
@@ -575,34 +722,44 @@ fn float_chain_matches_the_core() {
         (
             "superpixels, chain, boundary recall core in float",
             least(&|g| g.recall_core_in_float),
-            0.95,
+            0.96,
         ),
         (
             "superpixels, chain, boundary recall float in core",
             least(&|g| g.recall_float_in_core),
-            0.95,
+            0.96,
         ),
-        ("superpixels, chain, ASA core", least(&|g| g.asa_core), 0.95),
+        ("superpixels, chain, ASA core", least(&|g| g.asa_core), 0.96),
         (
             "superpixels, chain, ASA float",
             least(&|g| g.asa_float),
-            0.95,
+            0.96,
         ),
         (
             "superpixels alone, boundary recall",
             least(&|g| g.iso_sp_recall),
-            0.98,
+            0.985,
         ),
-        ("superpixels alone, ASA", least(&|g| g.iso_sp_asa), 0.975),
+        ("superpixels alone, ASA", least(&|g| g.iso_sp_asa), 0.982),
         (
             "pooled B^f, chain, float top-100 matched",
             share(&|g| g.pooled_props),
-            0.6,
+            0.62,
         ),
         (
             "layer proposals alone, float top-100 matched",
             share(&|g| g.iso_props),
-            0.95,
+            0.96,
+        ),
+        (
+            "edge boxes, same input, float rects among the core's",
+            pool.same_rects,
+            0.99,
+        ),
+        (
+            "edge boxes, same input, same rect at the same place",
+            pool.same_positions,
+            0.96,
         ),
     ];
     // Every figure is printed before any is asserted.
@@ -655,6 +812,7 @@ fn plain_edges_release_fusion_and_scaled_layers() {
         ..TrainParams::default()
     };
     let (runs, worst) = run_both("plain", &params, 12, 4, 12);
+    let pool = pooled(&runs.iter().map(|r| &r.0).collect::<Vec<_>>());
     let fig: Vec<&Figures> = runs.iter().map(|r| &r.0).collect();
     let most = |f: &dyn Fn(&Figures) -> f64| fig.iter().map(|g| f(g)).fold(0.0, f64::max);
     let share = |f: &dyn Fn(&Figures) -> (usize, usize)| {
@@ -683,20 +841,30 @@ fn plain_edges_release_fusion_and_scaled_layers() {
         assert_eq!(g.occlusion, g.fused, "plain edges: O_k is the fused map");
     }
     // Measured: 1.56e-5 (bilinear halves rounding the other way at shift ±1), edges 3.28e-4 /
-    // 0.0162, fused 7.57e-4 / 0.0150, frame map 2.55e-4, score 1.96e-3, probability 1.92e-5
-    // (mean abs; the background is the smoothed frame map, nonzero almost everywhere, so the
-    // core's floored background band differs by up to 2 LSB on most pixels).
+    // 0.0162, fused 7.57e-4 / 0.0150, frame map 2.55e-4, score 9.44e-4 (worst frame's mean;
+    // 5.5e-4 over all 17 boxes, 4 of them moved by more than 1e-3), probability 1.68e-5 (mean
+    // abs; the background is the smoothed frame map, nonzero almost everywhere, so the core's
+    // floored background band differs by up to 2 LSB on most pixels).
     assert!(most(&|g| g.image_px_differ) <= 2e-5);
     assert!(most(&|g| g.edges.0) <= 4e-4 && most(&|g| g.edges.1) <= 0.02);
     assert!(most(&|g| g.fused.0) <= 9e-4 && most(&|g| g.fused.1) <= 0.018);
     assert!(most(&|g| g.frame_occ.0) <= 3e-4);
-    assert!(most(&|g| g.score_chain.0) <= 2.5e-3);
-    assert!(most(&|g| g.prob.0) <= 2.5e-5);
-    // Weak: on the dense plain edge maps the float edge-box search keeps other boxes than the
-    // core's (measured 0.238 of the float top-100 matched at IoU >= 0.9 along the chain, 0.359
-    // even on the core's own map).
-    assert!(share(&|g| g.pooled_props) >= 0.2);
-    assert!(share(&|g| g.iso_props) >= 0.3);
-    // Measured 0.0144 (TPR at 0.5 % FPR; 2 instances, none recalled by either chain).
-    assert!(worst <= 0.018, "largest headline difference {worst}");
+    assert!(most(&|g| g.score_chain.0) <= 1.2e-3);
+    assert!(pool.score_mean <= 7e-4 && pool.score_moved <= 5);
+    assert!(most(&|g| g.prob.0) <= 2.1e-5);
+    // Edge Boxes on exactly the core's map and orientation: 16 of the 17 float boxes are core
+    // boxes at the same place, scores within 1.48e-5; the other one refines to 61 instead of
+    // 66 px wide (its coordinate descent took another path, presumably at a move whose gain
+    // is below the core's Q16.16 step).
+    assert!(pool.same_rects >= 0.9 && pool.same_positions >= 0.9);
+    assert!(pool.same_score <= 4e-5);
+    // Float top-100 matched at IoU >= 0.9: 0.625 along the chain, 0.579 on the core's map with
+    // the float orientation (about 16 boxes in all, so one box is 6 %). Both were 0.238 /
+    // 0.359 while the float search broke the core's exact score ties by f64 rounding; the rest
+    // is the orientation (same input above: 16 of 17).
+    assert!(share(&|g| g.pooled_props) >= 0.56);
+    assert!(share(&|g| g.iso_props) >= 0.52);
+    // Measured 0.0050 (TPR at 0.5 % FPR; 2 instances, none recalled by either chain); 0.0144
+    // before the float search's exact sums.
+    assert!(worst <= 0.007, "largest headline difference {worst}");
 }
