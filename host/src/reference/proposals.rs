@@ -2,7 +2,9 @@
 //! `tod_core::proposals::edge_boxes` — chains, weak-group merging, affinities, windows, score
 //! with border-connected weights and inner-box subtraction, coordinate-descent refinement,
 //! prior, NMS — in f64, written for clarity: edges in [0, 1], orientation (the edge normal) in
-//! radians, centroids, weights and scores unquantised, `(2(w+h))^κ` by `powf`.
+//! radians, centroids, weights and scores unquantised, `(2(w+h))^κ` by `powf`. Magnitude sums
+//! (integral images, subtracted groups) are exact integers of 2^-64, so two boxes holding the
+//! same pixels tie exactly, as in the core, and ties are ordered as the core's (y, x, h, w).
 
 use tod_core::layers::LayerFrame;
 use tod_core::proposals::{EdgeBoxConfig, SizePrior};
