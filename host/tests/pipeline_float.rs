@@ -788,11 +788,12 @@ fn float_chain_matches_the_core() {
     );
     assert!(failed.is_empty(), "{failed:#?}");
     // The target is every headline metric within 0.005; on this tiny bundle it does
-    // not hold (measured 0.0292 on TPR at 1 % FPR, 0.0263 at 1.5 %, AP 0.0006; 12 instances,
-    // none recalled by either chain, so the instance metrics are 0 on both sides): the
-    // superpixels diverge by themselves (above), the few strong boxes per frame then differ
-    // (30 core, 29 float over the frames), which moves the probability maps' in-box band.
-    // Asserted at the measured bound.
+    // not hold (measured 0.0293 on TPR at 1 % FPR, 0.0262 at 1.5 %, AP 0.0007; 12 instances,
+    // none recalled by either chain, so the instance metrics are 0 on both sides; the same
+    // before and after the float search's exact sums): the superpixels diverge by themselves
+    // (above), the few strong boxes per frame then differ (10 core and 10 float over the
+    // frames, not the same ones: frame 0 has 7 and 4), which moves the probability maps'
+    // in-box band. Asserted at the measured bound with 20 % headroom.
     assert!(worst <= 0.035, "largest headline difference {worst}");
 }
 
