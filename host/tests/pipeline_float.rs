@@ -855,8 +855,10 @@ fn plain_edges_release_fusion_and_scaled_layers() {
     assert!(most(&|g| g.prob.0) <= 2.1e-5);
     // Edge Boxes on exactly the core's map and orientation: 16 of the 17 float boxes are core
     // boxes at the same place, scores within 1.48e-5; the other one refines to 61 instead of
-    // 66 px wide (its coordinate descent took another path, presumably at a move whose gain
-    // is below the core's Q16.16 step).
+    // 66 px wide (score 0.01285 against the core's 0.01236): its coordinate descent takes a
+    // move whose gain is below the core's Q16.16 step, which the core's truncated score sees
+    // as no gain (checked: with the float refinement comparing scores floored to Q16.16 the
+    // box is the core's).
     assert!(pool.same_rects >= 0.9 && pool.same_positions >= 0.9);
     assert!(pool.same_score <= 4e-5);
     // Float top-100 matched at IoU >= 0.9: 0.625 along the chain, 0.579 on the core's map with
