@@ -29,6 +29,7 @@
 use super::features::{CELLS, CELL_AT, PAIRS, PATCH, PIXEL_FEATURES};
 use super::model::{EdgeForestModel, BANDS, IMAGE_PATCH, MAX_OUT, STRIDE};
 use super::nms::{self, NmsConfig};
+use super::rows::{self, ROW_MASK};
 use super::{orient, pad};
 use crate::arena::{bytes_for, Arena};
 use crate::channels::{self, Channels};
@@ -281,13 +282,23 @@ pub fn votes(
         vote: [0; MAX_SEGMENTS],
         colour: [0; MAX_SEGMENTS],
         seg: [0; MAX_SEGMENTS],
+        row: [0; MAX_SEGMENTS],
+        col: [0; MAX_SEGMENTS],
+        neighbours: [0; MAX_SEGMENTS],
     };
     for p in 0..g * g {
         let (i, j) = (p / g, p % g);
         tables.vote[p] = i * vw + j;
         tables.colour[p] = i * pw + j;
         tables.seg[p] = ((i + 1) * gg + j + 1) as u16;
+        tables.row[p] = i as u8;
+        tables.col[p] = j as u8;
+        tables.neighbours[p] = u64::from(j > 0) << LEFT
+            | u64::from(j + 1 < g) << RIGHT
+            | u64::from(i > 0) << UP
+            | u64::from(i + 1 < g) << DOWN;
     }
+    let planes_n = pw * ph;
     // Read offsets of the pairwise features relative to their plane's patch corner (the same
     // decoding as [`tap_offsets`], once per frame). Feature ids were validated at parse, so a
     // pairwise id's channel is below `CHANNELS`.
@@ -301,6 +312,8 @@ pub fn votes(
         for c in 0..gw {
             let base = r * cw + c;
             let e0 = STRIDE * r * vw + STRIDE * c;
+            // The window's sample sums, shared by the location's two-segment leaves.
+            let mut total: Option<[u32; 3]> = None;
             for t in 0..per_loc {
                 let tree = (((r + c) % 2) * per_loc + t) % trees;
                 let leaf = model.walk(tree, |f| {
@@ -327,6 +340,19 @@ pub fn votes(
                     continue;
                 }
                 let window = (STRIDE * r + margin) * pw + STRIDE * c + margin;
+                if segments == 2 {
+                    let planes = window_planes(colour, planes_n, window, g, pw);
+                    let total = *total.get_or_insert_with(|| window_sums(&planes, g, pw));
+                    let leaf_votes = Votes {
+                        map: &mut *votes,
+                        stride: vw,
+                        at: e0,
+                    };
+                    two_segments(
+                        model, leaf, &planes, total, sharpen, &tables, pw, leaf_votes,
+                    );
+                    continue;
+                }
                 sharpen_leaf(
                     model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg, &mut stats,
                     &tables,
@@ -368,7 +394,219 @@ struct PixelTables {
     vote: [usize; MAX_SEGMENTS],
     colour: [usize; MAX_SEGMENTS],
     seg: [u16; MAX_SEGMENTS],
+    /// Row i and column j of the pixel in the window.
+    row: [u8; MAX_SEGMENTS],
+    col: [u8; MAX_SEGMENTS],
+    /// Which 4-neighbours lie in the window, as the bits [`LEFT`], [`RIGHT`], [`UP`] and
+    /// [`DOWN`] of the three-row word of [`two_segments`].
+    neighbours: [u64; MAX_SEGMENTS],
 }
+
+/// The vote map, its width and the offset of a leaf's window in it.
+struct Votes<'a> {
+    map: &'a mut [u16],
+    stride: usize,
+    at: usize,
+}
+
+/// The window's rows of the three colour planes (`n` pixels each; empty, so reading 0, if
+/// ever outside).
+fn window_planes(colour: &[u16], n: usize, window: usize, g: usize, pw: usize) -> [&[u16]; 3] {
+    let plane = |k: usize| {
+        let start = k * n + window;
+        colour.get(start..start + (g - 1) * pw + g).unwrap_or(&[])
+    };
+    [plane(0), plane(1), plane(2)]
+}
+
+/// Sums of the three planes over the window's samples (even rows and columns), Q8.8 (at most
+/// 64 samples of 16 bits, so a `u32` holds them).
+fn window_sums(planes: &[&[u16]; 3], g: usize, pw: usize) -> [u32; 3] {
+    planes.map(|plane| {
+        let mut sum = 0u32;
+        for i in (0..g).step_by(2) {
+            let row = plane.get(i * pw..i * pw + g).unwrap_or(&[]);
+            sum += row.iter().step_by(2).map(|&v| u32::from(v)).sum::<u32>();
+        }
+        sum
+    })
+}
+
+/// Bits of the even columns of a [`rows::BitRows`] row (bit j + 1 = column j).
+const EVEN_COLUMNS: u32 = 0x5555_5555 << 1;
+
+/// Sharpening and voting of a two-segment leaf, with the same result as [`sharpen_leaf`]
+/// followed by the vote loop of [`votes`]: the segmentation as [`rows::BitRows`] of label 1, the
+/// segment sums as the window's `total` minus or plus the smaller segment's samples, the
+/// colour test as one dot product, and, when the model's bands allow it
+/// ([`EdgeForestModel::votes_cover_edges`]), the votes straight from the edge rows.
+#[allow(clippy::too_many_arguments)]
+fn two_segments(
+    model: &EdgeForestModel<'_>,
+    leaf: usize,
+    planes: &[&[u16]; 3],
+    total: [u32; 3],
+    sharpen: u8,
+    tables: &PixelTables,
+    pw: usize,
+    votes: Votes<'_>,
+) {
+    let g = model.out();
+    let mut ones = rows::label_rows(model.segmentation(leaf), g);
+    let samples = EVEN_COLUMNS & rows::width_mask(g);
+    let mut count1 = 0u32;
+    for i in (0..g).step_by(2) {
+        count1 += (ones[(i + 1) & ROW_MASK] & samples).count_ones();
+    }
+    let all = ((g / 2) * (g / 2)) as u32;
+    let counts = [all - count1, count1];
+    // Sums of the smaller segment's samples; the other is the rest of the total.
+    let small = usize::from(counts[1] < counts[0]);
+    let mut part = [0u32; 3];
+    for i in (0..g).step_by(2) {
+        let row = ones[(i + 1) & ROW_MASK];
+        let mut m = if small == 1 { row } else { !row } & samples;
+        if m == 0 {
+            continue;
+        }
+        let at = |plane: &[u16]| -> [u16; MAX_OUT] {
+            let row = plane.get(i * pw..).unwrap_or(&[]);
+            row.first_chunk::<MAX_OUT>().copied().unwrap_or_else(|| {
+                let mut t = [0u16; MAX_OUT];
+                for (t, &v) in t.iter_mut().zip(row.iter().take(g)) {
+                    *t = v;
+                }
+                t
+            })
+        };
+        let (r0, r1, r2) = (at(planes[0]), at(planes[1]), at(planes[2]));
+        while m != 0 {
+            let j = (m.trailing_zeros() as usize - 1) & (MAX_OUT - 1);
+            part[0] += u32::from(r0[j]);
+            part[1] += u32::from(r1[j]);
+            part[2] += u32::from(r2[j]);
+            m &= m - 1;
+        }
+    }
+    let mut sums = [part; 2];
+    for k in 0..3 {
+        sums[1 - small][k] = total[k] - part[k];
+    }
+    // Means in Q8.8, rounded (as in [`sharpen_leaf`]).
+    let mean = |s: usize| {
+        let c = counts[s];
+        sums[s].map(|v| i64::from((v + c / 2).checked_div(c).unwrap_or(0)))
+    };
+    let (m0, m1) = (mean(0), mean(1));
+    // e0 − e1 = |m0|² − |m1|² − 2 v·(m0 − m1): the difference of the squared colour
+    // distances of a pixel v to the two means, exactly.
+    let bias: i64 = (0..3).map(|k| m0[k] * m0[k] - m1[k] * m1[k]).sum();
+    let diff = [0, 1, 2].map(|k| 2 * (m0[k] - m1[k]));
+    let sampled = [counts[0] > 0, counts[1] > 0];
+    for &p in model.bands(leaf, 0, usize::from(sharpen).min(BANDS)) {
+        let p = usize::from(p);
+        let (r, j) = (usize::from(tables.row[p]) + 1, u32::from(tables.col[p]));
+        let present = tables.neighbours[p];
+        let here = ones[r & ROW_MASK];
+        // The three rows side by side, shifted so that the 4-neighbours of (i, j) sit at
+        // the bits [`LEFT`], [`RIGHT`], [`UP`] and [`DOWN`].
+        let three = (u64::from(ones[(r - 1) & ROW_MASK])
+            | u64::from(here) << ROW_BITS
+            | u64::from(ones[(r + 1) & ROW_MASK]) << (2 * ROW_BITS))
+            >> j;
+        let set = three & present;
+        let new = if set == 0 {
+            // Every neighbour is label 0: it wins if it has samples.
+            if !sampled[0] {
+                continue;
+            }
+            0
+        } else if set == present {
+            if !sampled[1] {
+                continue;
+            }
+            1
+        } else if !sampled[0] {
+            1
+        } else if !sampled[1] {
+            0
+        } else {
+            let o = tables.colour[p];
+            let v = planes.map(|plane| plane.get(o).map_or(0, |&v| i64::from(v)));
+            let d = bias - (diff[0] * v[0] + diff[1] * v[1] + diff[2] * v[2]);
+            if d < 0 {
+                0
+            } else if d > 0 {
+                1
+            } else {
+                // A tie keeps the first neighbour's label in the order left, right, up,
+                // down: the left one unless the pixel is in column 0.
+                let first = if j > 0 { LEFT } else { RIGHT };
+                (three >> first & 1) as u32
+            }
+        };
+        ones[r & ROW_MASK] = here & !(1 << (j + 1)) | new << (j + 1);
+    }
+    let edges = rows::edge_rows(&ones, g);
+    let Votes { map, at, stride } = votes;
+    if !model.votes_cover_edges(sharpen) {
+        for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
+            let p = usize::from(p);
+            let (r, j) = (usize::from(tables.row[p]) + 1, u32::from(tables.col[p]));
+            let vote = (edges[r & ROW_MASK] >> (j + 1) & 1) as u16;
+            if let Some(v) = map.get_mut(at + tables.vote[p]) {
+                *v = v.saturating_add(vote);
+            }
+        }
+        return;
+    }
+    // The vote pixels are exactly the edge pixels: one vote per pixel, a row at a time.
+    for i in 0..g {
+        let m = (edges[(i + 1) & ROW_MASK] >> 1) as usize;
+        if m == 0 {
+            continue;
+        }
+        let row = map.get_mut(at + i * stride..).unwrap_or(&mut []);
+        if let Some(row) = row.first_chunk_mut::<MAX_OUT>() {
+            let (lo, hi) = row.split_at_mut(MAX_OUT / 2);
+            let spread = |bits: usize| SPREAD.get(bits & 0xFF).copied().unwrap_or_default();
+            for (v, d) in lo.iter_mut().zip(spread(m)) {
+                *v = v.saturating_add(d);
+            }
+            for (v, d) in hi.iter_mut().zip(spread(m >> 8)) {
+                *v = v.saturating_add(d);
+            }
+        } else {
+            for (j, v) in row.iter_mut().enumerate().take(g) {
+                *v = v.saturating_add((m >> j & 1) as u16);
+            }
+        }
+    }
+}
+
+/// Entry b: the bits of byte b as eight 0/1 lanes (bit j in lane j).
+const SPREAD: [[u16; 8]; 256] = {
+    let mut t = [[0u16; 8]; 256];
+    let mut b = 0;
+    while b < 256 {
+        let mut j = 0;
+        while j < 8 {
+            t[b][j] = ((b >> j) & 1) as u16;
+            j += 1;
+        }
+        b += 1;
+    }
+    t
+};
+
+/// Bits per row in the three-row word of [`two_segments`] (a row uses bits 0..=g + 1).
+const ROW_BITS: u32 = 20;
+/// Bit of the left, right, up and down neighbour of pixel (i, j) in the three-row word of
+/// rows i − 1, i, i + 1 (bordered, bit j + 1 = column j) shifted right by j.
+const LEFT: u32 = ROW_BITS;
+const RIGHT: u32 = ROW_BITS + 2;
+const UP: u32 = 1;
+const DOWN: u32 = 2 * ROW_BITS + 1;
 
 /// Per-segment colour sums, sample counts and means of one leaf (reused across leaves).
 struct SegmentStats {
@@ -772,8 +1010,169 @@ fn edge_map(
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
     use crate::edge_forest::features::{tap, Tap, FEATURES};
+    use crate::edge_forest::model::{CHANNEL_FORMAT, HEADER_LEN, SECTION_VERSION, SHRINK};
+    use std::{vec, vec::Vec};
+
+    /// An `EDGF` section of one tree that is one leaf (`segments`, a g x g `segmentation`,
+    /// three `bands`).
+    fn one_leaf_section(
+        g: usize,
+        segments: u8,
+        segmentation: &[u8],
+        bands: &[Vec<u8>; 3],
+    ) -> Vec<u8> {
+        let pool: usize = bands.iter().map(Vec::len).sum();
+        let mut d = Vec::new();
+        let u16s = |d: &mut Vec<u8>, v: usize| d.extend_from_slice(&(v as u16).to_le_bytes());
+        let u32s = |d: &mut Vec<u8>, v: usize| d.extend_from_slice(&(v as u32).to_le_bytes());
+        u32s(&mut d, SECTION_VERSION as usize);
+        u32s(&mut d, CHANNEL_FORMAT as usize);
+        for v in [
+            IMAGE_PATCH,
+            g,
+            SHRINK,
+            STRIDE,
+            crate::channels::CHANNELS,
+            CELLS,
+            1,
+            1,
+        ] {
+            u16s(&mut d, v);
+        }
+        for v in [FEATURES, 1, 1, pool] {
+            u32s(&mut d, v);
+        }
+        u16s(&mut d, BANDS);
+        u16s(&mut d, 0);
+        u32s(&mut d, 0);
+        assert_eq!(d.len(), HEADER_LEN);
+        // Tree starts 0, 1; the node: leaf 0.
+        for v in [0, 1, 0, 0, 0] {
+            u32s(&mut d, v);
+        }
+        let mut at = 0;
+        u32s(&mut d, 0);
+        for b in bands {
+            at += b.len();
+            u32s(&mut d, at);
+        }
+        d.push(segments);
+        d.extend_from_slice(segmentation);
+        for b in bands {
+            d.extend_from_slice(b);
+        }
+        d
+    }
+
+    /// The vote map of one frame (a padded `w` x `h` of test colours) under `section`.
+    fn frame_votes(section: &[u8], w: usize, h: usize, seed: u32, sharpen: u8) -> Vec<u16> {
+        let model = EdgeForestModel::parse(section).expect("hand-built section parses");
+        let mut s = seed;
+        let rgb: Vec<[u8; 3]> = (0..w * h)
+            .map(|i| {
+                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                let (x, y) = (i % w, i / w);
+                let step = if (x + 2 * y) % 23 < 11 { 40 } else { 170 };
+                [
+                    step + (s >> 29) as u8,
+                    (s >> 24) as u8,
+                    if x % 7 < 3 { 20 } else { 90 },
+                ]
+            })
+            .collect();
+        let view = ImageView::new(&rgb, w, h).expect("view");
+        let mut tmp = vec![0u32; triangle::scratch_len(w, 1)];
+        let mut plane = vec![0u16; w * h];
+        let mut colour = vec![0u16; 3 * w * h];
+        smooth_rgb(view, &mut tmp, &mut plane, &mut colour).expect("colour");
+        let mut scratch = vec![0u8; channels::scratch_len(w, h)];
+        let ch = channels::compute(view, &mut scratch).expect("channels");
+        let (vw, vh) = vote_size(w, h, model.out());
+        let mut v = vec![0u16; vw * vh];
+        votes(&model, &ch, &colour, sharpen, &mut v).expect("votes");
+        v
+    }
+
+    /// The two-segment path (bit rows, one dot product, row votes when the bands cover the
+    /// edges) against the general one: the same leaf declared with 3 segments (label 2
+    /// unused, so never sampled nor chosen) takes the general path and must vote the same,
+    /// for random segmentations, both with ring bands (covering) and with random, repeating
+    /// band pixels (not covering), g = 16 and g = 8, sharpening 1 and 2.
+    #[test]
+    fn two_segment_leaves_vote_as_the_general_path() {
+        let mut s = 12345u32;
+        let mut next = |n: u32| {
+            s = s.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            (s >> 8) % n
+        };
+        let (mut covering, mut tested) = (0, 0);
+        for case in 0..48 {
+            let g = if case % 3 == 2 { 8 } else { 16 };
+            let (a, b, c) = (next(7) as i32 - 3, next(7) as i32 - 3, next(40) as i32 - 20);
+            let noisy = case % 4 == 3;
+            let seg: Vec<u8> = (0..g * g)
+                .map(|p| {
+                    let (i, j) = ((p / g) as i32, (p % g) as i32);
+                    let line = a * (i - g as i32 / 2) + b * (j - g as i32 / 2) > c / 4;
+                    u8::from(line ^ (noisy && next(5) == 0))
+                })
+                .collect();
+            if seg.iter().all(|&l| l == seg[0]) {
+                continue;
+            }
+            tested += 1;
+            let bands: [Vec<u8>; 3] = if case % 2 == 0 {
+                // Rings: the edges, then two dilations, each in a shuffled order.
+                let at = |r: &rows::BitRows, p: usize| r[p / g + 1] >> (p % g + 1) & 1 != 0;
+                let e = rows::edge_rows(&rows::label_rows(&seg, g), g);
+                let e1 = rows::grow(&e, g);
+                let e2 = rows::grow(&e1, g);
+                let mut out = [Vec::new(), Vec::new(), Vec::new()];
+                for p in 0..g * g {
+                    let k = if at(&e, p) {
+                        0
+                    } else if at(&e1, p) {
+                        1
+                    } else if at(&e2, p) {
+                        2
+                    } else {
+                        3
+                    };
+                    if let Some(band) = out.get_mut(k) {
+                        band.push(p as u8);
+                    }
+                }
+                for band in &mut out {
+                    for i in (1..band.len()).rev() {
+                        band.swap(i, next(i as u32 + 1) as usize);
+                    }
+                }
+                out
+            } else {
+                [0, 1, 2].map(|_| (0..next(40)).map(|_| next((g * g) as u32) as u8).collect())
+            };
+            let two = one_leaf_section(g, 2, &seg, &bands);
+            let three = one_leaf_section(g, 3, &seg, &bands);
+            let model = EdgeForestModel::parse(&two).expect("parses");
+            covering += usize::from(model.votes_cover_edges(2));
+            for sharpen in [1u8, 2] {
+                let (w, h) = (40 + 2 * (case % 3), 36 + case % 5);
+                let want = frame_votes(&three, w, h, case as u32, sharpen);
+                assert!(want.iter().any(|&v| v > 0), "case {case}: some votes");
+                assert_eq!(
+                    frame_votes(&two, w, h, case as u32, sharpen),
+                    want,
+                    "case {case}, sharpen {sharpen}"
+                );
+            }
+        }
+        // Both vote paths ran: the ring bands cover, the random ones (with repeats) not.
+        assert!(tested >= 40, "{tested} two-label segmentations");
+        assert!((15..=30).contains(&covering), "{covering} covering leaves");
+    }
 
     #[test]
     fn tap_offsets_agree_with_the_feature_decoder() {

@@ -9,6 +9,7 @@
 //! alignment 1), and never fail on a parsed model.
 
 use super::features::{CELLS, FEATURES};
+use super::rows;
 use crate::bundle::{read_i32, read_u16, read_u32, Bundle};
 use crate::channels::CHANNELS;
 use crate::error::ModelError;
@@ -64,6 +65,10 @@ pub struct EdgeForestModel<'a> {
     counts_at: usize,
     segs_at: usize,
     pool_at: usize,
+    /// Per sharpening level s = 1, 2: whether every two-segment leaf's vote bands 0..=s hold
+    /// each pixel once and every pixel a relabelling of bands 0..s can leave with a
+    /// 4-neighbour of the other label ([`Self::votes_cover_edges`]).
+    covers: [bool; 2],
 }
 
 const fn bad(what: &'static str) -> ModelError {
@@ -150,9 +155,50 @@ impl<'a> EdgeForestModel<'a> {
             counts_at: at[3],
             segs_at: at[4],
             pool_at: at[5],
+            covers: [false; 2],
         };
         m.validate()?;
+        let mut m = m;
+        m.covers = m.two_segment_cover();
         Ok(m)
+    }
+
+    /// For s = 1, 2: true when every two-segment leaf satisfies, with E its segmentation's
+    /// edge pixels (a 4-neighbour of the other label), R its bands 0..s (relabelled) and V
+    /// its bands 0..=s (voted): V lists no pixel twice and E ∪ R ∪ N(R) ⊆ V. A relabelling
+    /// changes only pixels of R, so a pixel with a differing neighbour afterwards is in E, in
+    /// R or next to R: then the vote pixels of the leaf are exactly its edge pixels after the
+    /// relabelling.
+    fn two_segment_cover(&self) -> [bool; 2] {
+        let g = self.out;
+        let mut covers = [true; 2];
+        for l in 0..self.leaves {
+            if self.segments(l) != 2 {
+                continue;
+            }
+            let edges = rows::edge_rows(&rows::label_rows(self.segmentation(l), g), g);
+            for (s, cover) in covers.iter_mut().enumerate() {
+                let (relabelled, _) = rows::pixel_rows(self.bands(l, 0, s + 1), g);
+                let (voted, once) = rows::pixel_rows(self.bands(l, 0, s + 2), g);
+                let reach = rows::union(&edges, &rows::grow(&relabelled, g));
+                *cover &= once && rows::within(&reach, &voted);
+            }
+            if covers == [false; 2] {
+                break;
+            }
+        }
+        covers
+    }
+
+    /// Whether, at sharpening level `sharpen` (1 or 2), the vote pixels of every two-segment
+    /// leaf are exactly the edge pixels of its relabelled segmentation (see `parse`): a
+    /// property of the trained bands (band 0 the segmentation's boundary, bands 1 and 2 rings
+    /// around it) checked at parse, which lets detection vote from the bit rows directly.
+    pub fn votes_cover_edges(&self, sharpen: u8) -> bool {
+        match sharpen {
+            1 | 2 => self.covers[usize::from(sharpen) - 1],
+            _ => false,
+        }
     }
 
     fn validate(&self) -> Result<(), ModelError> {
