@@ -90,15 +90,50 @@ fn horizontal_row<const R: usize>(row: &[u16], out: &mut [u32]) {
     for (x, o) in out.iter_mut().enumerate().take(R) {
         *o = clamped(x);
     }
-    for (o, win) in out[R..w - R].iter_mut().zip(row.windows(2 * R + 1)) {
-        let mut acc = 0u32;
-        for (k, &v) in win.iter().enumerate() {
-            acc += weight(R, k) * u32::from(v);
-        }
-        *o = acc;
-    }
+    interior::<R>(row, &mut out[R..w - R]);
     for (x, o) in out.iter_mut().enumerate().skip(w - R) {
         *o = clamped(x);
+    }
+}
+
+/// The unclamped taps of a row: `out[x]` (x < w − 2R) is the kernel at `row[x..=x + 2R]`;
+/// for R = 1 and 4 as lock-step iterators over the shifted rows (no per-element bounds
+/// checks, so they vectorise), the same sums as the tap loop.
+#[inline(always)]
+fn interior<const R: usize>(row: &[u16], out: &mut [u32]) {
+    let at = |k: usize| row.get(k..).unwrap_or(&[]);
+    let v = |x: &u16| u32::from(*x);
+    match R {
+        1 => {
+            for (((o, a), b), c) in out.iter_mut().zip(at(0)).zip(at(1)).zip(at(2)) {
+                *o = v(a) + 2 * v(b) + v(c);
+            }
+        }
+        4 => {
+            let it = out.iter_mut().zip(at(0)).zip(at(1)).zip(at(2)).zip(at(3));
+            for (((((((((o, a), b), c), d), e), f), g), h), i) in
+                it.zip(at(4)).zip(at(5)).zip(at(6)).zip(at(7)).zip(at(8))
+            {
+                *o = v(a)
+                    + 2 * v(b)
+                    + 3 * v(c)
+                    + 4 * v(d)
+                    + 5 * v(e)
+                    + 4 * v(f)
+                    + 3 * v(g)
+                    + 2 * v(h)
+                    + v(i);
+            }
+        }
+        _ => {
+            for (o, win) in out.iter_mut().zip(row.windows(2 * R + 1)) {
+                let mut acc = 0u32;
+                for (k, &x) in win.iter().enumerate() {
+                    acc += weight(R, k) * u32::from(x);
+                }
+                *o = acc;
+            }
+        }
     }
 }
 
@@ -131,12 +166,40 @@ fn passes<const R: usize>(src: ImageView<'_, u16>, tmp: &mut [u32], dst: &mut [u
             &tmp[(yy % ring) * w..(yy % ring + 1) * w]
         });
         let out = &mut dst[y * w..(y + 1) * w];
-        for (x, o) in out.iter_mut().enumerate() {
-            let mut acc = 0u32;
-            for (k, row) in rows.iter().enumerate().take(ring) {
-                acc += weight(R, k) * row[x];
+        vertical::<R>(&rows, norm, out);
+    }
+}
+
+/// The vertical pass of one output row for radius `R` from its 2R + 1 ring rows (each at
+/// least `out.len()` long): the same sums as a tap-by-tap loop, written as lock-step column
+/// iterators so that they have no per-element bounds checks and vectorise.
+#[inline(always)]
+fn vertical<const R: usize>(rows: &[&[u32]; 9], norm: u32, out: &mut [u16]) {
+    let w = out.len();
+    let [r0, r1, r2, r3, r4, r5, r6, r7, r8] = rows.map(|r| r.get(..w).unwrap_or(&[]));
+    let round = |acc: u32| ((acc + norm / 2) / norm) as u16;
+    match R {
+        1 => {
+            for (((o, &a), &b), &c) in out.iter_mut().zip(r0).zip(r1).zip(r2) {
+                *o = round(a + 2 * b + c);
             }
-            *o = ((acc + norm / 2) / norm) as u16;
+        }
+        4 => {
+            let it = out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3);
+            for (((((((((o, &a), &b), &c), &d), &e), &f), &g), &h), &i) in
+                it.zip(r4).zip(r5).zip(r6).zip(r7).zip(r8)
+            {
+                *o = round(a + 2 * b + 3 * c + 4 * d + 5 * e + 4 * f + 3 * g + 2 * h + i);
+            }
+        }
+        _ => {
+            for (x, o) in out.iter_mut().enumerate() {
+                let mut acc = 0u32;
+                for (k, row) in rows.iter().enumerate().take(2 * R + 1) {
+                    acc += weight(R, k) * row.get(x).copied().unwrap_or(0);
+                }
+                *o = round(acc);
+            }
         }
     }
 }
@@ -206,6 +269,33 @@ mod tests {
         let mut dst = [0u16; 15];
         smooth(img, 4, &mut tmp, &mut dst).unwrap();
         assert!(dst.iter().all(|&v| v == 777));
+    }
+
+    /// The constant-radius passes (lock-step iterators) against the run-time-radius one, on
+    /// pseudo-random planes of every small shape (borders, w ≤ 2r, one row) and a wide one.
+    #[test]
+    fn constant_radius_passes_match_the_generic_one() {
+        let mut s = 7u32;
+        let mut shapes: [(usize, usize); 50] = [(0, 0); 50];
+        for (i, shape) in shapes.iter_mut().enumerate().take(49) {
+            *shape = (1 + i % 7 * 3, 1 + i / 7 * 2);
+        }
+        shapes[49] = (203, 11);
+        for (w, h) in shapes {
+            let mut src = [0u16; 203 * 13];
+            for v in src.iter_mut().take(w * h) {
+                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                *v = (s >> 16) as u16;
+            }
+            let img = ImageView::new(&src[..w * h], w, h).unwrap();
+            for r in [1usize, 4] {
+                let mut tmp = [0u32; 9 * 203];
+                let (mut fast, mut slow) = ([0u16; 203 * 13], [0u16; 203 * 13]);
+                smooth(img, r, &mut tmp, &mut fast).unwrap();
+                passes_dyn(img, r, &mut tmp, &mut slow);
+                assert_eq!(fast[..w * h], slow[..w * h], "{w}x{h}, r = {r}");
+            }
+        }
     }
 
     #[test]
