@@ -23,21 +23,6 @@ pub const fn scratch_len(width: usize, height: usize) -> usize {
         + bytes_for::<u32>(triangle::scratch_len(width, SMOOTH_RADIUS))
 }
 
-/// Twice the derivative of a line sampled by `at(i)`, `n` long, at `i`: `v[i+1] − v[i−1]`
-/// inside, `2 (v[1] − v[0])` at the ends (0 for a single sample).
-#[inline]
-fn d2(at: impl Fn(usize) -> i32, i: usize, n: usize) -> i32 {
-    if n < 2 {
-        0
-    } else if i == 0 {
-        2 * (at(1) - at(0))
-    } else if i == n - 1 {
-        2 * (at(n - 1) - at(n - 2))
-    } else {
-        at(i + 1) - at(i - 1)
-    }
-}
-
 /// Orientation of the edges of `edges` (Q0.16) into `out` (tightly packed, π/65536 units).
 pub fn orientation(
     edges: ImageView<'_, u16>,
@@ -58,30 +43,182 @@ pub fn orientation(
     let oy: &mut [i32] = arena.take(n)?;
     let tmp: &mut [u32] = arena.take(triangle::scratch_len(w, SMOOTH_RADIUS))?;
     triangle::smooth(edges, SMOOTH_RADIUS, tmp, s)?;
-    let sv = |i: usize| s.get(i).map_or(0, |&v| i32::from(v));
-    for y in 0..h {
-        for x in 0..w {
-            ox[y * w + x] = d2(|i| sv(y * w + i), x, w);
-            oy[y * w + x] = d2(|i| sv(i * w + x), y, h);
+    if w == 0 || h == 0 {
+        return Ok(());
+    }
+    // The same derivatives as [`d2`] pixel by pixel (`tests::d2`), a row at a time: Ox along each row
+    // (then Oxx in its place), Oy from the two neighbouring rows.
+    for (sr, oxr) in s.chunks_exact(w).zip(ox.chunks_exact_mut(w)) {
+        for (o, &v) in oxr.iter_mut().zip(sr) {
+            *o = i32::from(v);
+        }
+        along_in_place(oxr);
+        along_in_place(oxr);
+    }
+    for (y, oyr) in oy.chunks_exact_mut(w).enumerate() {
+        let (prev, next, scale) = neighbour_rows(y, h);
+        let (a, b) = (s.get(prev * w..prev * w + w), s.get(next * w..next * w + w));
+        if let (Some(a), Some(b)) = (a, b) {
+            for ((o, &p), &q) in oyr.iter_mut().zip(a).zip(b) {
+                *o = scale * (i32::from(q) - i32::from(p));
+            }
         }
     }
-    let (ox, oy) = (&*ox, &*oy);
-    let gx = |p: &[i32], y: usize, x: usize| d2(|i| p.get(y * w + i).map_or(0, |&v| v), x, w);
-    let gy = |p: &[i32], y: usize, x: usize| d2(|i| p.get(i * w + x).map_or(0, |&v| v), y, h);
-    for y in 0..h {
-        for x in 0..w {
-            let oxx = gx(ox, y, x);
-            let oxy = gx(oy, y, x);
-            let oyy = gy(oy, y, x);
-            out[y * w + x] = angle(oxx, oyy * -oxy.signum());
+    let (oxx, oy) = (&*ox, &*oy);
+    let row = |p, y| tail(p, y * w, w);
+    for (y, out_row) in out.chunks_exact_mut(w).enumerate().take(h) {
+        let (prev, next, scale) = neighbour_rows(y, h);
+        let (xx, oyr, oyp, oyn) = (row(oxx, y), row(oy, y), row(oy, prev), row(oy, next));
+        // Oyy at x from Oy's neighbouring rows; Oxy from Oy's row.
+        let pixel = |x: usize, oxy: i32| {
+            let at = |r: &[i32]| r.get(x).copied().unwrap_or(0);
+            angle(at(xx), scale * (at(oyn) - at(oyp)) * -oxy.signum())
+        };
+        let at = |x: usize| oyr.get(x).copied().unwrap_or(0);
+        if w < 2 {
+            if let Some(o) = out_row.first_mut() {
+                *o = pixel(0, 0);
+            }
+            continue;
+        }
+        if let Some(o) = out_row.first_mut() {
+            *o = pixel(0, 2 * (at(1) - at(0)));
+        }
+        if let Some(o) = out_row.last_mut() {
+            *o = pixel(w - 1, 2 * (at(w - 1) - at(w - 2)));
+        }
+        let from = |r, k| tail(r, k, w);
+        let inner = out_row.get_mut(1..w - 1).unwrap_or(&mut []).iter_mut();
+        let columns = inner.zip(from(xx, 1)).zip(oyr).zip(from(oyr, 2));
+        for ((((o, &oxx), &l), &r), (&p, &n)) in columns.zip(from(oyp, 1).iter().zip(from(oyn, 1)))
+        {
+            *o = angle(oxx, scale * (n - p) * -(r - l).signum());
         }
     }
     Ok(())
 }
 
+/// `len` elements of `p` from `at` (fewer at the end, empty if none).
+fn tail(p: &[i32], at: usize, len: usize) -> &[i32] {
+    let p = p.get(at..).unwrap_or(&[]);
+    p.get(..len).unwrap_or(p)
+}
+
+/// Replaces a row by twice its derivative (as `tests::d2` at every position).
+fn along_in_place(row: &mut [i32]) {
+    let n = row.len();
+    if n < 2 {
+        row.fill(0);
+        return;
+    }
+    let (first, last) = (2 * (row[1] - row[0]), 2 * (row[n - 1] - row[n - 2]));
+    let mut prev = row[0];
+    for x in 1..n - 1 {
+        let here = row[x];
+        row[x] = row[x + 1] - prev;
+        prev = here;
+    }
+    row[0] = first;
+    row[n - 1] = last;
+}
+
+/// The rows whose difference is twice the vertical derivative at row `y` of `h`, and the
+/// factor: (y − 1, y + 1, 1) inside, the one-sided pair doubled at the ends, a zero factor
+/// for a single row (as `tests::d2`).
+fn neighbour_rows(y: usize, h: usize) -> (usize, usize, i32) {
+    if h < 2 {
+        (y, y, 0)
+    } else if y == 0 {
+        (0, 1, 2)
+    } else if y == h - 1 {
+        (h - 2, h - 1, 2)
+    } else {
+        (y - 1, y + 1, 1)
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
+    use std::{vec, vec::Vec};
+
+    /// Twice the derivative of a line sampled by `at(i)`, `n` long, at `i`: `v[i+1] − v[i−1]`
+    /// inside, `2 (v[1] − v[0])` at the ends (0 for a single sample).
+    #[inline]
+    pub(super) fn d2(at: impl Fn(usize) -> i32, i: usize, n: usize) -> i32 {
+        if n < 2 {
+            0
+        } else if i == 0 {
+            2 * (at(1) - at(0))
+        } else if i == n - 1 {
+            2 * (at(n - 1) - at(n - 2))
+        } else {
+            at(i + 1) - at(i - 1)
+        }
+    }
+
+    /// The orientation pixel by pixel from [`d2`] (the formulation the row passes replace).
+    fn per_pixel(edges: &[u16], w: usize, h: usize, out: &mut [u16]) {
+        let mut s = [0u16; 40 * 40];
+        let mut tmp = [0u32; 9 * 40];
+        triangle::smooth(
+            ImageView::new(edges, w, h).unwrap(),
+            SMOOTH_RADIUS,
+            &mut tmp,
+            &mut s,
+        )
+        .unwrap();
+        let sv = |i: usize| i32::from(s[i]);
+        let (mut ox, mut oy) = ([0i32; 40 * 40], [0i32; 40 * 40]);
+        for y in 0..h {
+            for x in 0..w {
+                ox[y * w + x] = d2(|i| sv(y * w + i), x, w);
+                oy[y * w + x] = d2(|i| sv(i * w + x), y, h);
+            }
+        }
+        for y in 0..h {
+            for x in 0..w {
+                let oxx = d2(|i| ox[y * w + i], x, w);
+                let oxy = d2(|i| oy[y * w + i], x, w);
+                let oyy = d2(|i| oy[i * w + x], y, h);
+                out[y * w + x] = angle(oxx, oyy * -oxy.signum());
+            }
+        }
+    }
+
+    #[test]
+    fn row_passes_match_the_per_pixel_derivatives() {
+        let mut seed = 99u32;
+        for (w, h) in [
+            (1, 1),
+            (1, 7),
+            (9, 1),
+            (2, 2),
+            (3, 5),
+            (17, 13),
+            (40, 31),
+            (6, 40),
+        ] {
+            let edges: Vec<u16> = (0..w * h)
+                .map(|i| {
+                    seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    let ridge = if (i % w + i / w) % 9 < 2 { 50_000 } else { 0 };
+                    ridge + (seed >> 20) as u16
+                })
+                .collect();
+            let (mut want, mut got) = ([0u16; 40 * 40], [0u16; 40 * 40]);
+            per_pixel(&edges, w, h, &mut want);
+            let mut scratch = vec![0u8; scratch_len(w, h)];
+            orientation(
+                ImageView::new(&edges, w, h).unwrap(),
+                &mut scratch,
+                &mut got,
+            )
+            .unwrap();
+            assert_eq!(got[..w * h], want[..w * h], "{w}x{h}");
+        }
+    }
 
     #[test]
     fn straight_edges_give_their_normal() {
