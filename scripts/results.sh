@@ -4,7 +4,8 @@
 #
 #   benchmark: tod synth, default scene config, seed 1, 48 train / 24 test frames at
 #              2048x1024 (test scenes are disjoint from training scenes)
-#   models:    Ours@1..Ours@4 (tod train --layers K), the baseline (one layer, plain fused
+#   models:    Ours@1..Ours@4 (tod train --layers K --ucm: the release blend with the
+#              ultrametric contour map, as the shipped bundle), the baseline (one layer, plain fused
 #              edges, no superpixels or occlusion classifier, same Edge Boxes and regressor),
 #              all with the edge forest of $EDGES
 #   runs:      tod detect (fixed point) on the test split, Ours@4 also with --float, the
@@ -45,14 +46,16 @@ evaluate() { # name bundle [detect args...]
 }
 
 : > "$OUT/times.txt"
-for k in 1 2 3 4; do train "ours$k" --layers $k; done
+for k in 1 2 3 4; do train "ours$k" --layers $k --ucm; done
 train baseline --layers 1 --plain-edges
-train ours4-up --layers 4 --shifts 0,0,0,1
-train ours4-release --layers 4 --fusion release
+train ours4-up --layers 4 --shifts 0,0,0,1 --ucm
+train ours4-release --layers 4 --fusion release --ucm
+train ours4-noucm --layers 4
 for k in 1 2 3 4; do evaluate "ours$k" "ours$k"; done
 evaluate baseline baseline
 evaluate ours4-up ours4-up
 evaluate ours4-release ours4-release
+evaluate ours4-noucm ours4-noucm
 evaluate ours4-float ours4 --float
 evaluate ours4-proposals ours4 --boxes proposals
 evaluate baseline-proposals baseline --boxes proposals
@@ -72,6 +75,7 @@ $tod results-table --run "Ours@4 proposals (before the regressor)=$OUT/eval-ours
 $tod results-table --run "Ours@4=$OUT/eval-ours4" \
   --run "Ours@4, farthest layer upscaled x2 (--shifts 0,0,0,1)=$OUT/eval-ours4-up" \
   --run "Ours@4, release fusion (--fusion release)=$OUT/eval-ours4-release" \
+  --run "Ours@4, U = boundary's fused strength (no --ucm)=$OUT/eval-ours4-noucm" \
   --out "$OUT/variant-tables.md" --force
 
 cp "$OUT/eval-ours4/roc.png" docs/results-roc-ours4.png
@@ -96,7 +100,7 @@ fi
   echo
   cat "$OUT/tables.md"
   echo
-  echo "## Variants of Ours@4: the farthest layer upscaled x2, the release's fusion"
+  echo "## Variants of Ours@4: the farthest layer upscaled x2, the release's fusion, no UCM"
   echo
   cat "$OUT/variant-tables.md"
   echo

@@ -226,6 +226,12 @@ pub enum Stage<'s> {
         /// The image.
         rgb: ImageView<'s, [u8; 3]>,
     },
+    /// R_1's own edge map (its working image at the frame's scale), **Q0.16**, computed
+    /// once when other layers are at the frame's scale too: their edge maps are cut from it.
+    SharedEdges {
+        /// The map.
+        edges: ImageView<'s, u16>,
+    },
     /// A layer's own edge map E_k, **Q0.16**.
     LayerEdges {
         /// Layer index.
@@ -370,13 +376,28 @@ fn stage_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
     most
 }
 
+/// True when R_1's edges are computed once and cut for the other layers: R_1 at the frame's
+/// scale and at least one more layer at that scale.
+fn shares_edges(c: &PipelineConfig) -> bool {
+    match c.layers().split_first() {
+        Some((near, rest)) => near.shift == 0 && rest.iter().any(|l| l.shift == 0),
+        None => false,
+    }
+}
+
 /// Scratch bytes [`detect`] needs for the bundle's frame size.
 pub fn scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
     let c = &models.config;
     let base = c.layers().first().map_or(0, fusion::scratch_elems);
+    let shared = if shares_edges(c) {
+        bytes_for::<u16>(base)
+    } else {
+        0
+    };
     let n = largest_layer(c);
     let e = cfg.max_atomic_edges;
-    bytes_for::<u16>(base)
+    shared
+        + bytes_for::<u16>(base)
         + bytes_for::<u16>(c.width * c.height)
         + bytes_for::<Proposal>(cfg.max_proposals)
         + bytes_for::<Proposal>(cfg.proposals_per_layer)
@@ -398,6 +419,9 @@ struct Run<'m, 'a> {
     base: Rect,
     /// Fusion sum over R_1, Q2.14.
     acc: &'a mut [u16],
+    /// R_1's own edges (Q0.16, `base.w · base.h`) when R_1 is at the frame's scale: the
+    /// edges of every other layer at that scale are cut from it.
+    shared: Option<&'a mut [u16]>,
     /// Frame occlusion map, Q0.16 (maximum over layers).
     frame_occ: &'a mut [u16],
     /// Pooled proposals B^f and how many are in use.
@@ -446,13 +470,35 @@ impl Run<'_, '_> {
             frame: layer,
             rgb: img,
         });
-        edges::detect(
-            &self.models.edges,
-            &self.cfg.edges,
-            img,
-            self.stage,
-            self.own,
-        )?;
+        match self.shared.as_deref() {
+            // At the frame's scale a layer's edges are those of R_1 inside its rectangle
+            // (up to the forest's border context): cut, not recomputed.
+            Some(shared) if layer.shift == 0 => {
+                let (bw, bh) = (self.base.w as usize, self.base.h as usize);
+                let (ox, oy) = (
+                    (layer.rect.x - self.base.x) as usize,
+                    (layer.rect.y - self.base.y) as usize,
+                );
+                let src = ImageView::with_stride(
+                    shared
+                        .get(oy * bw + ox..bw * bh)
+                        .ok_or(Error::RectOutOfBounds)?,
+                    ww,
+                    wh,
+                    bw,
+                )?;
+                for (o, row) in self.own[..n].chunks_exact_mut(ww).zip(src.rows()) {
+                    o.copy_from_slice(row);
+                }
+            }
+            _ => edges::detect(
+                &self.models.edges,
+                &self.cfg.edges,
+                img,
+                self.stage,
+                self.own,
+            )?,
+        }
         let own = ImageView::new(&self.own[..n], ww, wh)?;
         observe(&Stage::LayerEdges {
             layer: k,
@@ -839,6 +885,11 @@ pub fn detect(
         cfg,
         base,
         acc: arena.take(base.w as usize * base.h as usize)?,
+        shared: if shares_edges(c) {
+            Some(arena.take(base.w as usize * base.h as usize)?)
+        } else {
+            None
+        },
         frame_occ: arena.take(w * h)?,
         pool: arena.take(cfg.max_proposals)?,
         pooled: 0,
@@ -862,6 +913,15 @@ pub fn detect(
     run.stage = arena.take(stage_len(models, cfg))?;
 
     let search = proposals.is_none();
+    if let (Some(shared), Some(near)) = (run.shared.as_deref_mut(), layers.first()) {
+        let (bw, bh) = (base.w as usize, base.h as usize);
+        working_image(rgb, near, run.rgb)?;
+        let img = ImageView::new(&run.rgb[..bw * bh], bw, bh)?;
+        edges::detect(&models.edges, &cfg.edges, img, run.stage, shared)?;
+        observe(&Stage::SharedEdges {
+            edges: ImageView::new(&*shared, bw, bh)?,
+        });
+    }
     for k in (0..layers.len()).rev() {
         run.layer_edges(rgb, k, observe)?;
         if c.fusion == FusionMode::FarToNear {

@@ -22,8 +22,8 @@ use tod_core::ImageView;
 #[cfg(target_endian = "big")]
 compile_error!("golden hashes are taken over little-endian buffers");
 
-/// Stages a frame can report: 8 per layer and 5 frame-level ones.
-pub const MAX_STAGES: usize = 8 * MAX_LAYERS + 5;
+/// Stages a frame can report: 8 per layer and 6 frame-level ones.
+pub const MAX_STAGES: usize = 8 * MAX_LAYERS + 6;
 
 /// Which intermediate result a record hashes (in the order the detector shows them).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -32,6 +32,8 @@ pub enum StageKind {
     /// pixels row by row.
     #[default]
     LayerImage,
+    /// R_1's edge map when the other layers' are cut from it, u16 Q0.16.
+    SharedEdges,
     /// A layer's own edge map E_k, u16 Q0.16.
     LayerEdges,
     /// A layer's fused edge map Ê_k, u16 Q0.16.
@@ -63,6 +65,7 @@ impl StageKind {
     pub const fn name(self) -> &'static str {
         match self {
             StageKind::LayerImage => "image",
+            StageKind::SharedEdges => "shared_edges",
             StageKind::LayerEdges => "edges",
             StageKind::Fused => "fused",
             StageKind::Superpixels => "superpixels",
@@ -164,6 +167,7 @@ pub fn record(stage: &Stage<'_>) -> StageRecord {
                 .bytes(&frame.shift.to_le_bytes());
             (StageKind::LayerImage, Some(layer), c.image(rgb))
         }
+        Stage::SharedEdges { edges } => (StageKind::SharedEdges, None, c.image(edges)),
         Stage::LayerEdges { layer, edges } => (StageKind::LayerEdges, Some(layer), c.image(edges)),
         Stage::Fused { layer, edges } => (StageKind::Fused, Some(layer), c.image(edges)),
         Stage::Superpixels {

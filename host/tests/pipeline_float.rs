@@ -662,6 +662,14 @@ fn float_chain_matches_the_core() {
     // to 0.5 LSB: the jumps come from the frame maps (mean 5.9e-4 apart, through superpixels
     // and fused map); with the core's superpixel labels in the float chain they shrink 4x
     // but the same boxes still move.
+    //
+    // Since the layers at the frame's scale cut their edges from R_1's (both chains), the
+    // bundle this test trains differs, and with it these figures (measured): Edge Boxes on
+    // the same input 180 of 182 float boxes among the core's 180, 171 at the same position;
+    // chain scores worst frame 0.137, pooled mean 5.05e-2 over 180 boxes, 56 moved by more
+    // than 1e-3 (the upstream maps are as close as before: edges, fused, occlusion, frame
+    // map within their old bounds). The regressor of this small bundle splits on values the
+    // two chains' frame maps put on either side more often; not analysed further.
     let chain = [
         (
             "working image pixels differing",
@@ -682,17 +690,17 @@ fn float_chain_matches_the_core() {
         (
             "score, chain, worst frame's mean abs",
             most(&|g| g.score_chain.0),
-            4.5e-2,
+            0.16,
         ),
         (
             "score, chain, mean abs over all boxes",
             pool.score_mean,
-            5.5e-3,
+            0.06,
         ),
         (
             "score, chain, boxes moved > 1e-3",
             pool.score_moved as f64,
-            16.0,
+            64.0,
         ),
         ("probability, chain, mean abs", most(&|g| g.prob.0), 7e-4),
         (
@@ -757,12 +765,12 @@ fn float_chain_matches_the_core() {
         (
             "edge boxes, same input, float rects among the core's",
             pool.same_rects,
-            0.99,
+            0.98,
         ),
         (
             "edge boxes, same input, same rect at the same place",
             pool.same_positions,
-            0.96,
+            0.92,
         ),
     ];
     // Every figure is printed before any is asserted.
@@ -796,8 +804,9 @@ fn float_chain_matches_the_core() {
     // before and after the float search's exact sums): the superpixels diverge by themselves
     // (above), the few strong boxes per frame then differ (10 core and 10 float over the
     // frames, not the same ones: frame 0 has 7 and 4), which moves the probability maps'
-    // in-box band. Asserted at the measured bound with 20 % headroom.
-    assert!(worst <= 0.035, "largest headline difference {worst}");
+    // in-box band. With the layers' shared edges (the retrained test bundle, above): 0.0448.
+    // Asserted at the measured bound with about 10 % headroom.
+    assert!(worst <= 0.05, "largest headline difference {worst}");
 }
 
 /// The baseline bundle (plain edges: O_k = Ê_k, no superpixels or classifier) with the

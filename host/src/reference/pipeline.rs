@@ -409,21 +409,19 @@ struct Run<'m> {
     pool: Vec<Proposal>,
     overflow: usize,
     layers: Vec<Option<FloatLayer>>,
+    /// R_1's edges when the layers at the frame's scale share them (as the core's).
+    shared: Option<Plane>,
 }
 
 impl Run<'_> {
-    /// Working image and own edges of layer `k`, added to the fusion sum.
-    fn layer_edges(&mut self, rgb: &[[u8; 3]], k: usize) -> Result<()> {
-        let c = &self.models.config;
-        let layer = c.layers()[k];
-        let (ww, wh) = layer.working_size();
-        let img = working_image(rgb, c.width, &layer);
+    /// The float edge map of a working image, clamped to [0, 1].
+    fn edges_of(&self, img: &[[u8; 3]], w: usize, h: usize) -> Plane {
         let e = &self.cfg.edges;
         let mut own = edges::detect_float(
             &self.float.edges,
-            &img,
-            ww,
-            wh,
+            img,
+            w,
+            h,
             e.sharpen,
             e.multiscale,
             e.thin,
@@ -431,6 +429,33 @@ impl Run<'_> {
         for v in own.v.iter_mut() {
             *v = v.clamp(0.0, 1.0);
         }
+        own
+    }
+
+    /// Working image and own edges of layer `k`, added to the fusion sum.
+    fn layer_edges(&mut self, rgb: &[[u8; 3]], k: usize) -> Result<()> {
+        let c = &self.models.config;
+        let layer = c.layers()[k];
+        let (ww, wh) = layer.working_size();
+        let img = working_image(rgb, c.width, &layer);
+        let own = match &self.shared {
+            // As the core: a layer at the frame's scale cuts its edges from R_1's.
+            Some(shared) if layer.shift == 0 => {
+                let base = c.layers()[0].rect;
+                let (ox, oy) = (
+                    (layer.rect.x - base.x) as usize,
+                    (layer.rect.y - base.y) as usize,
+                );
+                let v = (0..wh)
+                    .flat_map(|y| {
+                        let at = (oy + y) * shared.w + ox;
+                        shared.v[at..at + ww].iter().copied()
+                    })
+                    .collect();
+                Plane { w: ww, h: wh, v }
+            }
+            _ => self.edges_of(&img, ww, wh),
+        };
         self.fusion.accumulate(&layer, &own)?;
         self.layers[k] = Some(FloatLayer {
             frame: layer,
@@ -592,7 +617,16 @@ pub fn detect_float_with(
         pool: Vec::new(),
         overflow: 0,
         layers: vec![None; layers.len()],
+        shared: None,
     };
+    let at_frame_scale = |l: &LayerFrame| l.shift == 0;
+    if let Some((near, rest)) = layers.split_first() {
+        if at_frame_scale(near) && rest.iter().any(at_frame_scale) {
+            let (ww, wh) = near.working_size();
+            let img = working_image(&px, w, near);
+            run.shared = Some(run.edges_of(&img, ww, wh));
+        }
+    }
     for k in (0..layers.len()).rev() {
         run.layer_edges(&px, k)?;
         if c.fusion == FusionMode::FarToNear {

@@ -100,6 +100,10 @@ fn stage_vector(s: &Stage<'_>) -> Vector {
             }
             format!("detect.layer_image.{layer}")
         }
+        Stage::SharedEdges { edges } => {
+            b.map16(edges);
+            "detect.shared_edges".to_string()
+        }
         Stage::LayerEdges { layer, edges } => {
             b.map16(edges);
             format!("detect.layer_edges.{layer}")
