@@ -75,7 +75,7 @@ $tod results-table --run "Ours@4 proposals (before the regressor)=$OUT/eval-ours
 $tod results-table --run "Ours@4=$OUT/eval-ours4" \
   --run "Ours@4, farthest layer upscaled x2 (--shifts 0,0,0,1)=$OUT/eval-ours4-up" \
   --run "Ours@4, release fusion (--fusion release)=$OUT/eval-ours4-release" \
-  --run "Ours@4, U = boundary's fused strength (no --ucm)=$OUT/eval-ours4-noucm" \
+  --run "Ours@4, U from the boundary's fused strength (no --ucm)=$OUT/eval-ours4-noucm" \
   --out "$OUT/variant-tables.md" --force
 
 cp "$OUT/eval-ours4/roc.png" docs/results-roc-ours4.png

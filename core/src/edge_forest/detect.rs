@@ -884,14 +884,45 @@ pub fn resize(src: ImageView<'_, u16>, dw: usize, dh: usize, dst: &mut [u16]) ->
             got: dst.len(),
         });
     }
-    for y in 0..dh {
-        for x in 0..dw {
-            dst[y * dw + x] = bilinear(src.width(), src.height(), dw, dh, x, y, |xx, yy| {
-                src.get(xx, yy).map_or(0, u64::from)
-            }) as u16;
+    let (sw, sh) = (src.width(), src.height());
+    // The same arithmetic as `bilinear`, with the column positions tabled per chunk of
+    // columns and the row position computed once per row (no divisions per pixel).
+    const CHUNK: usize = 256;
+    let mut cols = [(0usize, 0usize, 0u64); CHUNK];
+    for c0 in (0..dw).step_by(CHUNK) {
+        let n = CHUNK.min(dw - c0);
+        for (i, c) in cols.iter_mut().take(n).enumerate() {
+            *c = source_pos(c0 + i, sw, dw);
+        }
+        for y in 0..dh {
+            let (y0, y1, fy) = source_pos(y, sh, dh);
+            let (r0, r1) = (src.row(y0), src.row(y1));
+            let row = &mut dst[y * dw + c0..y * dw + c0 + n];
+            for (d, &(x0, x1, fx)) in row.iter_mut().zip(&cols[..n]) {
+                let at = |r: Option<&[u16]>, x: usize| {
+                    r.and_then(|r| r.get(x)).map_or(0, |&v| u64::from(v))
+                };
+                let v = at(r0, x0) * (65536 - fx) * (65536 - fy)
+                    + at(r0, x1) * fx * (65536 - fy)
+                    + at(r1, x0) * (65536 - fx) * fy
+                    + at(r1, x1) * fx * fy;
+                *d = ((v + (1 << 31)) >> 32) as u16;
+            }
         }
     }
     Ok(())
+}
+
+/// Source position of destination index `x` in a `s` → `d` resampling: the two neighbours
+/// and the fraction (Q0.16) of the second, as [`bilinear`] computes them.
+fn source_pos(x: usize, s: usize, d: usize) -> (usize, usize, u64) {
+    // Source coordinate (x + 1/2) · s / d − 1/2 in Q16.16, clamped to the image.
+    // In u64: the products overflow a 32-bit usize for large frames.
+    let (x, s64, d) = (x as u64, s as u64, d.max(1) as u64);
+    let p = (((2 * x + 1) * s64) << 16) / (2 * d);
+    let p = p.saturating_sub(1 << 15).min(s64.saturating_sub(1) << 16);
+    let i0 = (p >> 16) as usize;
+    (i0, (i0 + 1).min(s.saturating_sub(1)), p & 0xFFFF)
 }
 
 /// The value at destination pixel (x, y) of a `sw` x `sh` → `dw` x `dh` bilinear resampling.
@@ -904,17 +935,8 @@ fn bilinear(
     y: usize,
     at: impl Fn(usize, usize) -> u64,
 ) -> u64 {
-    // Source coordinate (x + 1/2) · s / d − 1/2 in Q16.16, clamped to the image.
-    // In u64: the products overflow a 32-bit usize for large frames.
-    let pos = |x: usize, s: usize, d: usize| {
-        let (x, s64, d) = (x as u64, s as u64, d.max(1) as u64);
-        let p = (((2 * x + 1) * s64) << 16) / (2 * d);
-        let p = p.saturating_sub(1 << 15).min(s64.saturating_sub(1) << 16);
-        let i0 = (p >> 16) as usize;
-        (i0, (i0 + 1).min(s.saturating_sub(1)), p & 0xFFFF)
-    };
-    let (x0, x1, fx) = pos(x, sw, dw);
-    let (y0, y1, fy) = pos(y, sh, dh);
+    let (x0, x1, fx) = source_pos(x, sw, dw);
+    let (y0, y1, fy) = source_pos(y, sh, dh);
     let v = at(x0, y0) * (65536 - fx) * (65536 - fy)
         + at(x1, y0) * fx * (65536 - fy)
         + at(x0, y1) * (65536 - fx) * fy
