@@ -38,6 +38,19 @@ pub fn scratch_len(width: usize, height: usize, regions: usize) -> usize {
     2 * bytes_for::<u32>(width * height)
 }
 
+/// `ParameterOutOfRange` when an id of `edge_id` (0 = none, else 1 + the edge's index) names
+/// an edge beyond the `edges` a per-edge table holds: the check before painting per-edge
+/// values onto the pixels.
+pub fn check_ids(edge_id: ImageView<'_, u16>, edges: usize) -> Result<(), Error> {
+    if edge_id
+        .rows()
+        .any(|r| r.iter().any(|&id| usize::from(id) > edges))
+    {
+        return Err(Error::ParameterOutOfRange);
+    }
+    Ok(())
+}
+
 /// The pair key of regions `l` and `m` (`a < b`): `a << 16 | b`.
 fn key(l: u16, m: u16) -> u32 {
     let (a, b) = if l < m { (l, m) } else { (m, l) };

@@ -81,12 +81,7 @@ pub fn mean_strength(
         });
     }
     let e = out.len();
-    if edge_id
-        .rows()
-        .any(|r| r.iter().any(|&id| usize::from(id) > e))
-    {
-        return Err(Error::ParameterOutOfRange);
-    }
+    crate::atomic_edges::check_ids(edge_id, e)?;
     let mut arena = Arena::new(scratch);
     let sum: &mut [u64] = arena.take(e)?;
     let cnt: &mut [u32] = arena.take(e)?;
@@ -478,12 +473,7 @@ pub fn paint(edge_id: ImageView<'_, u16>, levels: &[u16], out: &mut [u16]) -> Re
             got: out.len(),
         });
     }
-    if edge_id
-        .rows()
-        .any(|r| r.iter().any(|&id| usize::from(id) > levels.len()))
-    {
-        return Err(Error::ParameterOutOfRange);
-    }
+    crate::atomic_edges::check_ids(edge_id, levels.len())?;
     for (orow, irow) in out.chunks_mut(w.max(1)).zip(edge_id.rows()) {
         for (o, &id) in orow.iter_mut().zip(irow) {
             *o = usize::from(id)

@@ -388,12 +388,7 @@ pub fn occlusion_map(
             got: out.len(),
         });
     }
-    if edge_id
-        .rows()
-        .any(|r| r.iter().any(|&id| usize::from(id) > scores.len()))
-    {
-        return Err(Error::ParameterOutOfRange);
-    }
+    crate::atomic_edges::check_ids(edge_id, scores.len())?;
     for ((orow, erow), idrow) in out.chunks_mut(w).zip(edges.rows()).zip(edge_id.rows()) {
         for ((o, &e), &id) in orow.iter_mut().zip(erow).zip(idrow) {
             *o = match usize::from(id).checked_sub(1).and_then(|k| scores.get(k)) {
