@@ -474,22 +474,7 @@ impl Run<'_, '_> {
             // At the frame's scale a layer's edges are those of R_1 inside its rectangle
             // (up to the forest's border context): cut, not recomputed.
             Some(shared) if layer.shift == 0 => {
-                let (bw, bh) = (self.base.w as usize, self.base.h as usize);
-                let (ox, oy) = (
-                    (layer.rect.x - self.base.x) as usize,
-                    (layer.rect.y - self.base.y) as usize,
-                );
-                let src = ImageView::with_stride(
-                    shared
-                        .get(oy * bw + ox..bw * bh)
-                        .ok_or(Error::RectOutOfBounds)?,
-                    ww,
-                    wh,
-                    bw,
-                )?;
-                for (o, row) in self.own[..n].chunks_exact_mut(ww).zip(src.rows()) {
-                    o.copy_from_slice(row);
-                }
+                fusion::cut(shared, self.base, layer.rect, &mut self.own[..n])?
             }
             _ => edges::detect(
                 &self.models.edges,

@@ -91,23 +91,45 @@ pub fn extract(acc: &[u16], base: Rect, layer: &LayerFrame, out: &mut [u16]) -> 
             got: out.len(),
         });
     }
-    let view = ImageView::with_stride(
-        &acc[oy * bw + ox..],
-        layer.rect.w as usize,
-        layer.rect.h as usize,
-        bw,
-    )?;
     let out = &mut out[..ww * wh];
     if layer.shift == 0 {
-        for (y, o) in out.chunks_exact_mut(ww).enumerate() {
-            if let Some(r) = view.row(y) {
-                o.copy_from_slice(r);
-            }
-        }
+        cut(acc, base, layer.rect, out)?;
     } else {
+        let view = ImageView::with_stride(
+            &acc[oy * bw + ox..],
+            layer.rect.w as usize,
+            layer.rect.h as usize,
+            bw,
+        )?;
         resize(view, ww, wh, out)?;
     }
     Ok(normalise_max(out))
+}
+
+/// Copies the rectangle `rect` (frame pixels, inside `base`) out of `map` (`base.w` x
+/// `base.h` values over the rectangle `base`) into `out` (tightly packed, `rect.w · rect.h`);
+/// any format.
+pub fn cut(map: &[u16], base: Rect, rect: Rect, out: &mut [u16]) -> Result<(), Error> {
+    let (ox, oy) = offset_in(base, rect)?;
+    let (bw, bh) = (base.w as usize, base.h as usize);
+    let (w, h) = (rect.w as usize, rect.h as usize);
+    if map.len() < bw * bh {
+        return Err(Error::BufferTooSmall {
+            needed: bw * bh,
+            got: map.len(),
+        });
+    }
+    if out.len() < w * h {
+        return Err(Error::BufferTooSmall {
+            needed: w * h,
+            got: out.len(),
+        });
+    }
+    let view = ImageView::with_stride(&map[oy * bw + ox..], w, h, bw)?;
+    for (o, r) in out[..w * h].chunks_exact_mut(w.max(1)).zip(view.rows()) {
+        o.copy_from_slice(r);
+    }
+    Ok(())
 }
 
 /// Scales a map so that its maximum is 65535 (rounded; an all-zero map stays zero) and
@@ -126,6 +148,20 @@ pub fn normalise_max(map: &mut [u16]) -> u16 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cut_copies_the_rectangle_and_refuses_one_outside() {
+        let base = Rect::new(10, 20, 4, 3);
+        let map: [u16; 12] = core::array::from_fn(|i| i as u16);
+        let mut out = [0u16; 4];
+        cut(&map, base, Rect::new(11, 21, 2, 2), &mut out).unwrap();
+        assert_eq!(out, [5, 6, 9, 10]);
+        assert_eq!(
+            cut(&map, base, Rect::new(9, 21, 2, 2), &mut out),
+            Err(Error::RectOutOfBounds)
+        );
+        assert!(cut(&map, base, Rect::new(10, 20, 4, 3), &mut out).is_err());
+    }
 
     #[test]
     fn nested_layers_sum_far_to_near() {
