@@ -43,7 +43,10 @@
 //!    pixel magnitude strictly inside the ring − inner). A window is scored only when both
 //!    exceed `min_score` times its normaliser; along a window row the anchored magnitude left
 //!    of a column never decreases, so runs of windows that cannot pass are galloped over;
-//!    a refinement move is scored only when its bounds can beat the current score.
+//!    a refinement move is scored only when its bounds can beat the current score. While a
+//!    box is scored, its numerator only falls as groups are reached and their weights rise:
+//!    the search stops once the box can no longer beat its floor (`min_score`, or the score a
+//!    refinement move must beat), so only boxes that pass run the relaxation to its end.
 //! 5. *Refine* every stored candidate by coordinate descent: each side moves by ± half the
 //!    position step, then a quarter, … down to one pixel, keeping any move that raises the score.
 //!    With `tight` (default) the refined box is then shrunk by one pixel on every side (the
@@ -58,7 +61,7 @@
 //!
 //! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists then
 //! the column jump table, raw group masses then the row jump table) and 2 u64 integral images, 28 bytes, so **28 MB per Mpixel**, plus per group
-//! (`max_groups`, default 65536: 6.4 MB) 97 bytes, 8 bytes per affinity link (`max_affinities`,
+//! (`max_groups`, default 65536: 6.1 MB) 93 bytes, 8 bytes per affinity link (`max_affinities`,
 //! default 2^19: 4.2 MB), 20 bytes per candidate and 8 per perimeter length.
 
 use super::prior::SizePrior;
@@ -230,7 +233,7 @@ pub fn scratch_len(config: &EdgeBoxConfig, width: usize, height: usize, capacity
         + 2 * bytes_for::<u64>(ni)
         + bytes_for::<Group>(g)
         + bytes_for::<Acc>(g)
-        + 5 * bytes_for::<u32>(g)
+        + 4 * bytes_for::<u32>(g)
         + bytes_for::<u8>(g)
         + bytes_for::<Link>(config.max_affinities as usize)
         + bytes_for::<u64>(2 * (width + height) + 1)
@@ -346,7 +349,6 @@ struct Scorer<'s> {
     q: &'s mut [u32],
     inq: &'s mut [u8],
     queue: &'s mut [u32],
-    visited: &'s mut [u32],
     tick: u32,
 }
 
@@ -393,7 +395,7 @@ impl Scorer<'_> {
         if u128::from(tight) << 16 <= lim {
             return None;
         }
-        Some(self.score_from(b, ub))
+        self.score_from(b, ub, floor)
     }
 
     /// The normaliser `p^κ · 2^16` of a box.
@@ -402,25 +404,32 @@ impl Scorer<'_> {
         self.den.get(p).copied().unwrap_or(u64::MAX).max(1)
     }
 
-    fn next_tick(&mut self) -> u32 {
+    /// Starts a new box: a fresh stamp marks the groups it reaches.
+    fn next_tick(&mut self) {
         if self.tick == u32::MAX {
             self.stamp.fill(0);
             self.tick = 0;
         }
         self.tick += 1;
-        self.tick
     }
 
-    /// Marks group `g` for this box with weight `q` and queues it.
-    fn reach(&mut self, g: usize, q: u32, tick: u32, head: usize, len: &mut usize, nv: &mut usize) {
+    /// Marks group `g` for this box with weight `q` and queues it. When `anchored` (the
+    /// group's anchor lies in the box), `sub` follows the weighted magnitude `⌊m·q/2^16⌋` as
+    /// the group's weight rises, so it always holds the sum over the groups reached so far.
+    fn reach(
+        &mut self,
+        g: usize,
+        q: u32,
+        anchored: bool,
+        head: usize,
+        len: &mut usize,
+        sub: &mut u64,
+    ) {
         let cap = self.queue.len();
+        let tick = self.tick;
         if self.stamp.get(g) != Some(&tick) {
             if let Some(s) = self.stamp.get_mut(g) {
                 *s = tick;
-            }
-            if let Some(v) = self.visited.get_mut(*nv) {
-                *v = g as u32;
-                *nv += 1;
             }
             if let Some(x) = self.q.get_mut(g) {
                 *x = 0;
@@ -436,6 +445,10 @@ impl Scorer<'_> {
         if let Some(x) = self.q.get_mut(g) {
             *x = q;
         }
+        if anchored {
+            let m = u64::from(self.groups.get(g).map_or(0, |gr| gr.m));
+            *sub += ((m * u64::from(q)) >> 16) - ((m * u64::from(cur)) >> 16);
+        }
         if self.inq.get(g) == Some(&0) && *len < cap {
             if let Some(s) = self.queue.get_mut((head + *len) % cap) {
                 *s = g as u32;
@@ -447,14 +460,30 @@ impl Scorer<'_> {
         }
     }
 
+    /// True when the group's anchor lies in `b`.
+    fn anchored(&self, g: usize, b: &B) -> bool {
+        self.groups.get(g).is_some_and(|gr| {
+            let (px, py) = (usize::from(gr.px), usize::from(gr.py));
+            px >= b.x0 && px < b.x1 && py >= b.y0 && py < b.y1
+        })
+    }
+
     /// Score of `b` given `ub`, its anchored group magnitude minus its inner-box pixel
-    /// magnitude, **Q16.16**.
-    fn score_from(&mut self, b: &B, ub: u64) -> u32 {
+    /// magnitude, **Q16.16**; `None` as soon as the score is certain not to exceed `floor`.
+    ///
+    /// The numerator `ub − Σ ⌊m_i q_i / 2^16⌋` only falls as groups are reached and their
+    /// weights rise, so the search stops once it can no longer reach `floor + 1`: the weights
+    /// of the boxes that pass are the full relaxation's, and so are their scores.
+    fn score_from(&mut self, b: &B, ub: u64, floor: u32) -> Option<u32> {
         if ub == 0 {
-            return 0;
+            return Some(0);
         }
-        let tick = self.next_tick();
-        let (mut head, mut len, mut nv) = (0usize, 0usize, 0usize);
+        let den = u128::from(self.den(b));
+        // The score exceeds `floor` only if numerator · 2^16 ≥ (floor + 1) · den.
+        let need = (u128::from(floor) + 1) * den;
+        let hopeless = |sub: u64| u128::from(ub.saturating_sub(sub)) << 16 < need;
+        self.next_tick();
+        let (mut head, mut len, mut sub) = (0usize, 0usize, 0u64);
         // Groups with a pixel on the outer ring of the box: the first pixel of each side, then
         // the starts of label runs along it (jump tables).
         let (x0, y0, x1, y1) = (b.x0, b.y0, b.x1 - 1, b.y1 - 1);
@@ -464,7 +493,8 @@ impl Scorer<'_> {
             let mut x = x0;
             let g = self.lab.get(row + x).copied().unwrap_or(0) as usize;
             if g != 0 {
-                self.reach(g, 65536, tick, head, &mut len, &mut nv);
+                let a = self.anchored(g, b);
+                self.reach(g, 65536, a, head, &mut len, &mut sub);
             }
             while x < x1 {
                 x = self.nr.get(row + x + 1).copied().unwrap_or(u32::MAX) as usize;
@@ -472,7 +502,8 @@ impl Scorer<'_> {
                     break;
                 }
                 let g = self.lab.get(row + x).copied().unwrap_or(0) as usize;
-                self.reach(g, 65536, tick, head, &mut len, &mut nv);
+                let a = self.anchored(g, b);
+                self.reach(g, 65536, a, head, &mut len, &mut sub);
             }
             if y1 == y0 {
                 break;
@@ -483,7 +514,8 @@ impl Scorer<'_> {
                 let mut y = y0 + 1;
                 let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
                 if g != 0 {
-                    self.reach(g, 65536, tick, head, &mut len, &mut nv);
+                    let a = self.anchored(g, b);
+                    self.reach(g, 65536, a, head, &mut len, &mut sub);
                 }
                 while y + 1 < y1 {
                     y = self.nd.get(x * self.h + y + 1).copied().unwrap_or(u32::MAX) as usize;
@@ -491,12 +523,16 @@ impl Scorer<'_> {
                         break;
                     }
                     let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
-                    self.reach(g, 65536, tick, head, &mut len, &mut nv);
+                    let a = self.anchored(g, b);
+                    self.reach(g, 65536, a, head, &mut len, &mut sub);
                 }
                 if x1 == x0 {
                     break;
                 }
             }
+        }
+        if hopeless(sub) {
+            return None;
         }
         // Max-product relaxation through groups strictly inside the ring.
         let cap = self.queue.len().max(1);
@@ -531,25 +567,16 @@ impl Scorer<'_> {
                 if nq < self.min_affinity {
                     continue;
                 }
-                self.reach(j, nq, tick, head, &mut len, &mut nv);
+                // A group strictly inside the ring has its anchor in the box.
+                self.reach(j, nq, true, head, &mut len, &mut sub);
             }
-        }
-        // Subtract the weighted magnitudes of reached groups whose centroid is inside.
-        let mut sub = 0u64;
-        for k in 0..nv {
-            let g = self.visited.get(k).copied().unwrap_or(0) as usize;
-            let Some(gr) = self.groups.get(g) else {
-                continue;
-            };
-            let (px, py) = (usize::from(gr.px), usize::from(gr.py));
-            if px >= b.x0 && px < b.x1 && py >= b.y0 && py < b.y1 {
-                let q = u64::from(self.q.get(g).copied().unwrap_or(0));
-                sub += (u64::from(gr.m) * q) >> 16;
+            if hopeless(sub) {
+                return None;
             }
         }
         let s = ub.saturating_sub(sub);
-        let v = (u128::from(s) << 16) / u128::from(self.den(b));
-        v.min(u128::from(u32::MAX)) as u32
+        let v = (u128::from(s) << 16) / den;
+        Some(v.min(u128::from(u32::MAX)) as u32)
     }
 
     /// Coordinate descent on the four sides from steps (`sr`, `sc`) halving down to 1.
@@ -1023,7 +1050,6 @@ pub fn propose(
     let stamp: &mut [u32] = arena.take(gcap + 1)?;
     let q: &mut [u32] = arena.take(gcap + 1)?;
     let queue: &mut [u32] = arena.take(gcap + 1)?;
-    let visited: &mut [u32] = arena.take(gcap + 1)?;
     let inq: &mut [u8] = arena.take(gcap + 1)?;
     let cands: &mut [Proposal] = arena.take(cand_cap(config, out.len()))?;
     let mut sc = Scorer {
@@ -1042,7 +1068,6 @@ pub fn propose(
         q,
         inq,
         queue,
-        visited,
         tick: 0,
     };
 
@@ -1185,7 +1210,9 @@ pub fn propose(
                     if sc.interior(&b).saturating_sub(psum) <= thr {
                         continue;
                     }
-                    let s = sc.score_from(&b, ub);
+                    let Some(s) = sc.score_from(&b, ub, config.min_score) else {
+                        continue;
+                    };
                     if s <= config.min_score {
                         continue;
                     }
