@@ -16,9 +16,14 @@ use crate::{Error, ImageView};
 /// Largest radius the `u32` sums allow.
 pub const MAX_RADIUS: usize = 14;
 
-/// `u32` elements of scratch [`smooth`] needs for an image `width` pixels wide.
+/// `u32` elements of scratch [`smooth`] needs for an image `width` pixels wide: a ring of
+/// 2r + 1 filtered rows for the unrolled radii (1 and 4), 2r + 5 rows for the others (two
+/// rings of running sums and two accumulator rows).
 pub const fn scratch_len(width: usize, radius: usize) -> usize {
-    (2 * radius + 1) * width
+    match radius {
+        1 | 4 => (2 * radius + 1) * width,
+        _ => (2 * radius + 5) * width,
+    }
 }
 
 /// Smooths `src` into `dst` (tightly packed, `width · height`), using `tmp` (at least
@@ -45,10 +50,9 @@ pub fn smooth(
         }
         return Ok(());
     }
-    let ring = 2 * radius + 1;
-    if tmp.len() < ring * w {
+    if tmp.len() < scratch_len(w, radius) {
         return Err(Error::BufferTooSmall {
-            needed: ring * w,
+            needed: scratch_len(w, radius),
             got: tmp.len(),
         });
     }
@@ -57,7 +61,7 @@ pub fn smooth(
     match radius {
         1 => passes::<1>(src, tmp, dst),
         4 => passes::<4>(src, tmp, dst),
-        _ => passes_dyn(src, radius, tmp, dst),
+        _ => passes_running(src, radius, tmp, dst),
     }
     Ok(())
 }
@@ -204,40 +208,91 @@ fn vertical<const R: usize>(rows: &[&[u32]; 9], norm: u32, out: &mut [u16]) {
     }
 }
 
-/// Both passes for a run-time radius (any radius up to [`MAX_RADIUS`]).
-fn passes_dyn(src: ImageView<'_, u16>, radius: usize, tmp: &mut [u32], dst: &mut [u16]) {
+/// Both passes for a run-time radius (any radius up to [`MAX_RADIUS`]) by running sums, a
+/// constant cost per pixel whatever the radius.
+///
+/// The kernel `[1 2 .. r+1 .. 2 1]` is a box of r + 1 taps convolved with itself: with the
+/// border-replicated signal `s`, `A(i) = s(i) + .. + s(i + r)` and the output at `x` is
+/// `A(x − r) + .. + A(x)`. Both sums slide by one add and one subtract; they are the same
+/// integers the taps would give, so the output is identical to a tap-by-tap filter.
+fn passes_running(src: ImageView<'_, u16>, r: usize, tmp: &mut [u32], dst: &mut [u16]) {
     let (w, h) = (src.width(), src.height());
-    let ring = 2 * radius + 1;
-    let norm = ((radius + 1) * (radius + 1)) as u64;
-    let norm = norm * norm;
-    let horizontal = |y: usize, tmp: &mut [u32]| {
-        let Some(row) = src.row(y) else { return };
-        let out = &mut tmp[(y % ring) * w..(y % ring + 1) * w];
-        for (x, o) in out.iter_mut().enumerate() {
-            let mut acc = 0u32;
-            for k in 0..ring {
-                let xx = (x + k).saturating_sub(radius).min(w - 1);
-                acc += weight(radius, k) * u32::from(row[xx]);
-            }
-            *o = acc;
+    let norm = ((r + 1) * (r + 1) * (r + 1) * (r + 1)) as u32;
+    // Horizontally filtered rows (ring of r + 2, rows y − 1 ..= y + r), box sums of them
+    // (ring of r + 1), and the two running sums per column.
+    let (hring, rest) = tmp.split_at_mut((r + 2) * w);
+    let (aring, rest) = rest.split_at_mut((r + 1) * w);
+    let (acc_a, rest) = rest.split_at_mut(w);
+    let acc_t = &mut rest[..w];
+    let horizontal = |y: usize, hring: &mut [u32]| {
+        let slot = y % (r + 2);
+        if let Some(row) = src.row(y) {
+            running_row(row, r, &mut hring[slot * w..(slot + 1) * w]);
         }
     };
-    for y in 0..=radius.min(h - 1) {
-        horizontal(y, tmp);
+    let last = h - 1;
+    // Row 0 filtered; A(−r − 1) = (r + 1)·H(0) by replication, and no earlier A to slide out.
+    horizontal(0, hring);
+    acc_a.copy_from_slice(&hring[..w]);
+    for a in acc_a.iter_mut() {
+        *a *= (r + 1) as u32;
     }
-    for y in 0..h {
-        let ahead = y + radius;
-        if ahead < h && ahead > radius.min(h - 1) {
-            horizontal(ahead, tmp);
+    aring.fill(0);
+    acc_t.fill(0);
+    let mut computed = 0;
+    // i runs over A's index + r + 1, from A(−r) (i = 1) to A(h − 1).
+    for i in 1..=h + r {
+        // A(i − r − 1) = A(i − r − 2) + H(clamp(i − 1)) − H(clamp(i − r − 2)).
+        let (add, sub) = ((i - 1).min(last), i.saturating_sub(r + 2).min(last));
+        while computed < add {
+            computed += 1;
+            horizontal(computed, hring);
         }
-        let out = &mut dst[y * w..(y + 1) * w];
-        for (x, o) in out.iter_mut().enumerate() {
-            let mut acc = 0u64;
-            for k in 0..ring {
-                let yy = (y + k).saturating_sub(radius).min(h - 1);
-                acc += u64::from(weight(radius, k)) * u64::from(tmp[(yy % ring) * w + x]);
+        let (sa, ss) = (add % (r + 2), sub % (r + 2));
+        let slot = i % (r + 1);
+        let hadd = &hring[sa * w..(sa + 1) * w];
+        let hsub = &hring[ss * w..(ss + 1) * w];
+        let old = &mut aring[slot * w..(slot + 1) * w];
+        for ((((a, t), o), &p), &m) in acc_a
+            .iter_mut()
+            .zip(acc_t.iter_mut())
+            .zip(old.iter_mut())
+            .zip(hadd)
+            .zip(hsub)
+        {
+            *a = *a + p - m;
+            *t = *t + *a - *o;
+            *o = *a;
+        }
+        // Output row y = i − r − 1 once the window A(y − r) ..= A(y) is summed.
+        if let Some(y) = i.checked_sub(r + 1) {
+            if let Some(out) = dst.get_mut(y * w..(y + 1) * w) {
+                for (o, &t) in out.iter_mut().zip(acc_t.iter()) {
+                    *o = ((t + norm / 2) / norm) as u16;
+                }
             }
-            *o = ((acc + norm / 2) / norm) as u16;
+        }
+    }
+}
+
+/// The horizontal pass of one row by the same running sums as [`passes_running`].
+fn running_row(row: &[u16], r: usize, out: &mut [u32]) {
+    let w = row.len().min(out.len());
+    if w == 0 {
+        return;
+    }
+    let at = |x: usize| u32::from(row[x.min(w - 1)]);
+    // Box sums A of the last r + 1 positions (r ≤ MAX_RADIUS), oldest overwritten first.
+    let mut ring = [0u32; MAX_RADIUS + 1];
+    let (mut a, mut t) = ((r as u32 + 1) * at(0), 0u32);
+    for i in 1..=w + r {
+        // A(i − r − 1) from A(i − r − 2): the tap at i − 1 enters, the one at i − r − 2 leaves.
+        a = a + at(i - 1) - at(i.saturating_sub(r + 2));
+        let slot = i % (r + 1);
+        t = t + a - ring[slot];
+        ring[slot] = a;
+        if let Some(x) = i.checked_sub(r + 1) {
+            out[x] = t;
         }
     }
 }
@@ -245,6 +300,44 @@ fn passes_dyn(src: ImageView<'_, u16>, radius: usize, tmp: &mut [u32], dst: &mut
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Both passes tap by tap, straight from the kernel: the oracle of the faster paths.
+    fn passes_taps(src: ImageView<'_, u16>, radius: usize, tmp: &mut [u32], dst: &mut [u16]) {
+        let (w, h) = (src.width(), src.height());
+        let ring = 2 * radius + 1;
+        let norm = ((radius + 1) * (radius + 1)) as u64;
+        let norm = norm * norm;
+        let horizontal = |y: usize, tmp: &mut [u32]| {
+            let Some(row) = src.row(y) else { return };
+            let out = &mut tmp[(y % ring) * w..(y % ring + 1) * w];
+            for (x, o) in out.iter_mut().enumerate() {
+                let mut acc = 0u32;
+                for k in 0..ring {
+                    let xx = (x + k).saturating_sub(radius).min(w - 1);
+                    acc += weight(radius, k) * u32::from(row[xx]);
+                }
+                *o = acc;
+            }
+        };
+        for y in 0..=radius.min(h - 1) {
+            horizontal(y, tmp);
+        }
+        for y in 0..h {
+            let ahead = y + radius;
+            if ahead < h && ahead > radius.min(h - 1) {
+                horizontal(ahead, tmp);
+            }
+            let out = &mut dst[y * w..(y + 1) * w];
+            for (x, o) in out.iter_mut().enumerate() {
+                let mut acc = 0u64;
+                for k in 0..ring {
+                    let yy = (y + k).saturating_sub(radius).min(h - 1);
+                    acc += u64::from(weight(radius, k)) * u64::from(tmp[(yy % ring) * w + x]);
+                }
+                *o = ((acc + norm / 2) / norm) as u16;
+            }
+        }
+    }
 
     #[test]
     fn impulse_gives_the_kernel() {
@@ -271,10 +364,11 @@ mod tests {
         assert!(dst.iter().all(|&v| v == 777));
     }
 
-    /// The constant-radius passes (lock-step iterators) against the run-time-radius one, on
-    /// pseudo-random planes of every small shape (borders, w ≤ 2r, one row) and a wide one.
+    /// Every radius's path (lock-step iterators for 1 and 4, running sums for the others)
+    /// against the tap-by-tap filter, on pseudo-random planes of every small shape (borders,
+    /// w ≤ 2r, one row), a wide one, and a saturated one (the largest sums).
     #[test]
-    fn constant_radius_passes_match_the_generic_one() {
+    fn every_path_matches_the_tap_by_tap_filter() {
         let mut s = 7u32;
         let mut shapes: [(usize, usize); 50] = [(0, 0); 50];
         for (i, shape) in shapes.iter_mut().enumerate().take(49) {
@@ -287,12 +381,15 @@ mod tests {
                 s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
                 *v = (s >> 16) as u16;
             }
+            if (w, h) == (19, 13) {
+                src.fill(u16::MAX);
+            }
             let img = ImageView::new(&src[..w * h], w, h).unwrap();
-            for r in [1usize, 4] {
-                let mut tmp = [0u32; 9 * 203];
+            for r in 1..=MAX_RADIUS {
+                let mut tmp = [0u32; (2 * MAX_RADIUS + 5) * 203];
                 let (mut fast, mut slow) = ([0u16; 203 * 13], [0u16; 203 * 13]);
                 smooth(img, r, &mut tmp, &mut fast).unwrap();
-                passes_dyn(img, r, &mut tmp, &mut slow);
+                passes_taps(img, r, &mut tmp, &mut slow);
                 assert_eq!(fast[..w * h], slow[..w * h], "{w}x{h}, r = {r}");
             }
         }
