@@ -43,8 +43,10 @@
 //! ([`H_BIN_EDGES`]), S and V by `⌊16·S⌋`, `⌊16·V⌋` (capped at 15), also exact. The standard
 //! deviations use H, S, V rounded to Q0.16 and an exact integer square root (floor).
 //!
-//! Scratch ([`scratch_len`]): the integral image, 8 · (W + 1) · (H + 1) bytes plus alignment,
-//! 16.8 MB at 2048x1024. The histograms live on the stack (1 KiB for the mode, 384 B for HSV).
+//! Scratch ([`scratch_len`]): the integral image, 8 · (W + 1) · (H + 1) bytes, and every
+//! pixel's HSV packed in a `u64` (computed once in [`prepare`]: boxes and rings overlap), 8 · W
+//! · H bytes, plus alignment: 33.6 MB at 2048x1024. The histograms live on the stack (1 KiB for
+//! the mode, 384 B for HSV).
 
 use crate::arena::{bytes_for, Arena};
 use crate::proposals::Proposal;
@@ -81,16 +83,18 @@ const ONE: i64 = 1 << 16;
 /// Bytes of scratch [`prepare`] needs for a `width` x `height` frame.
 pub fn scratch_len(width: usize, height: usize) -> usize {
     bytes_for::<u64>((width + 1).saturating_mul(height + 1))
+        + bytes_for::<u64>(width.saturating_mul(height))
 }
 
 /// The frame, its edge map and the packed integral image of the edge map, ready for
 /// [`features`].
 #[derive(Clone, Copy, Debug)]
 pub struct FeatureMaps<'a> {
-    rgb: ImageView<'a, [u8; 3]>,
     edges: ImageView<'a, u16>,
     /// (W + 1) x (H + 1), row-major; entry (x, y) sums pixels `0..x`, `0..y`.
     integral: &'a [u64],
+    /// W x H, row-major: each pixel's [`Hsv`], packed ([`pack`]).
+    hsv: &'a [u64],
     width: usize,
     height: usize,
 }
@@ -125,10 +129,17 @@ pub fn prepare<'a>(
             cur[x + 1] = prev[x + 1] + run;
         }
     }
+    // Boxes overlap and rings overlap boxes: each pixel's HSV is worked out once here.
+    let hsv_map: &mut [u64] = arena.take(width * height)?;
+    for (row, out) in rgb.rows().zip(hsv_map.chunks_exact_mut(width.max(1))) {
+        for (&p, o) in row.iter().zip(out.iter_mut()) {
+            *o = pack(hsv(p));
+        }
+    }
     Ok(FeatureMaps {
-        rgb,
         edges,
         integral,
+        hsv: hsv_map,
         width,
         height,
     })
@@ -143,6 +154,11 @@ impl FeatureMaps<'_> {
     /// Frame height.
     pub fn height(&self) -> usize {
         self.height
+    }
+
+    /// Row `y` of the packed HSV map.
+    fn hsv_row(&self, y: usize) -> Option<&[u64]> {
+        self.hsv.get(y * self.width..(y + 1) * self.width)
     }
 
     fn at(&self, x: usize, y: usize) -> u64 {
@@ -222,6 +238,23 @@ const fn div_round(n: u64, d: u64) -> u64 {
     (n + d / 2) / d
 }
 
+/// H bin of each whole degree 0..360: bin `i` when `H_BIN_EDGES[i] ≤ deg < H_BIN_EDGES[i + 1]`
+/// (the last interval merging into bin 0). As the edges are whole degrees, the bin of `H` is
+/// the bin of `⌊H⌋`.
+const H_BIN_OF_DEGREE: [u8; 360] = {
+    let mut t = [0u8; 360];
+    let mut d = 0;
+    while d < 360 {
+        let mut i = 0;
+        while H_BIN_EDGES[i + 1] <= d as u32 {
+            i += 1;
+        }
+        t[d] = (i % HSV_BINS) as u8;
+        d += 1;
+    }
+    t
+};
+
 /// Integer HSV of an RGB pixel (see the module doc).
 pub fn hsv(p: [u8; 3]) -> Hsv {
     let [r, g, b] = p.map(u32::from);
@@ -243,23 +276,15 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
         4 * delta + r - g
     };
     let den = (6 * delta).max(1);
-    // H in degrees is 360·num/den; bin i when edge[i] ≤ H < edge[i + 1], exactly.
-    let deg360 = u64::from(num) * 360;
-    // The first interval whose upper edge lies above H (the edges increase, H ≥ 0 = edge 0).
-    let h_bin = H_BIN_EDGES
-        .iter()
-        .skip(1)
-        .position(|&hi| deg360 < u64::from(hi) * u64::from(den))
-        .map_or(0, |i| (i % HSV_BINS) as u8);
+    // num < den ≤ 1530: every product below fits u32.
+    let degree = (360 * num / den) as usize;
+    let h_bin = H_BIN_OF_DEGREE.get(degree).copied().unwrap_or(0);
     // Saturate rather than wrap: a hue just below 360° stays near 1, as in the float.
-    let h = div_round(u64::from(num) << 16, u64::from(den)).min(65535) as u32;
-    let s = if max == 0 {
-        0
-    } else {
-        div_round(u64::from(delta) << 16, u64::from(max)) as u32
-    };
+    let h = ((num << 16) + den / 2) / den;
+    let h = h.min(65535);
+    let s = ((delta << 16) + max / 2).checked_div(max).unwrap_or(0);
     let s_bin = (16 * delta).checked_div(max).map_or(0, |b| b.min(15) as u8);
-    let v = div_round(u64::from(max) << 16, 255) as u32;
+    let v = ((max << 16) + 127) / 255;
     let v_bin = ((16 * max) / 255).min(15) as u8;
     Hsv {
         h,
@@ -268,6 +293,28 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
         h_bin,
         s_bin,
         v_bin,
+    }
+}
+
+/// [`Hsv`] packed in a `u64`: H bits 0-15, S 16-32, V 33-49, the bins 50-53, 54-57, 58-61.
+fn pack(p: Hsv) -> u64 {
+    u64::from(p.h)
+        | u64::from(p.s) << 16
+        | u64::from(p.v) << 33
+        | u64::from(p.h_bin) << 50
+        | u64::from(p.s_bin) << 54
+        | u64::from(p.v_bin) << 58
+}
+
+/// The inverse of [`pack`].
+fn unpack(v: u64) -> Hsv {
+    Hsv {
+        h: (v & 0xffff) as u32,
+        s: ((v >> 16) & 0x1_ffff) as u32,
+        v: ((v >> 33) & 0x1_ffff) as u32,
+        h_bin: ((v >> 50) & 0xf) as u8,
+        s_bin: ((v >> 54) & 0xf) as u8,
+        v_bin: ((v >> 58) & 0xf) as u8,
     }
 }
 
@@ -375,7 +422,7 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
     let (mut max_e, mut nonzero) = (0u16, 0u32);
     let mut inner = ColourStats::new();
     for y in (r.y as usize..r.y as usize + bh).step_by(s) {
-        let (Some(erow), Some(crow)) = (maps.edges.row(y), maps.rgb.row(y)) else {
+        let (Some(erow), Some(crow)) = (maps.edges.row(y), maps.hsv_row(y)) else {
             continue;
         };
         for x in (r.x as usize..r.x as usize + bw).step_by(s) {
@@ -387,7 +434,7 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
                         *l += 1;
                     }
                 }
-                inner.add(hsv(c));
+                inner.add(unpack(c));
             }
         }
     }
@@ -430,7 +477,7 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
     let gs = sample_stride(g.w as usize, g.h as usize);
     let mut ring = ColourStats::new();
     for y in (g.y as usize..g.bottom() as usize).step_by(gs) {
-        let Some(crow) = maps.rgb.row(y) else {
+        let Some(crow) = maps.hsv_row(y) else {
             continue;
         };
         let in_rows = (r.y as usize..r.bottom() as usize).contains(&y);
@@ -439,7 +486,7 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
                 continue;
             }
             if let Some(&c) = crow.get(x) {
-                ring.add(hsv(c));
+                ring.add(unpack(c));
             }
         }
     }
@@ -613,6 +660,50 @@ mod tests {
         assert_eq!(hsv([255, 255, 255]).v_bin, 15);
     }
 
+    /// HSV straight from the definitions: 64-bit ratios, the bin by a search for the first
+    /// degree boundary above `H`.
+    fn hsv_by_definition(p: [u8; 3]) -> Hsv {
+        let [r, g, b] = p.map(u64::from);
+        let (max, min) = (r.max(g).max(b), r.min(g).min(b));
+        let delta = max - min;
+        let num = match () {
+            _ if delta == 0 => 0,
+            _ if max == r && g >= b => g - b,
+            _ if max == r => 6 * delta - (b - g),
+            _ if max == g => 2 * delta + b - r,
+            _ => 4 * delta + r - g,
+        };
+        let den = (6 * delta).max(1);
+        let h_bin = H_BIN_EDGES
+            .iter()
+            .skip(1)
+            .position(|&hi| num * 360 < u64::from(hi) * den)
+            .map_or(0, |i| (i % HSV_BINS) as u8);
+        let round = |n: u64, d: u64| (n + d / 2) / d;
+        Hsv {
+            h: round(num << 16, den).min(65535) as u32,
+            s: if max == 0 {
+                0
+            } else {
+                round(delta << 16, max) as u32
+            },
+            v: round(max << 16, 255) as u32,
+            h_bin,
+            s_bin: (16 * delta).checked_div(max).map_or(0, |b| b.min(15) as u8),
+            v_bin: ((16 * max) / 255).min(15) as u8,
+        }
+    }
+
+    #[test]
+    fn hsv_matches_its_definition_on_every_colour_and_packs_losslessly() {
+        for c in 0u32..1 << 24 {
+            let p = [(c >> 16) as u8, (c >> 8) as u8, c as u8];
+            let got = hsv(p);
+            assert_eq!(got, hsv_by_definition(p), "{p:?}");
+            assert_eq!(unpack(pack(got)), got, "{p:?}");
+        }
+    }
+
     #[test]
     fn stride_bounds_the_samples() {
         assert_eq!(sample_stride(45, 45), 1);
@@ -636,7 +727,8 @@ mod tests {
         )
         .unwrap_err();
         assert!(matches!(e, Error::SizeMismatch { .. }));
-        let mut small = vec![0u8; scratch_len(4, 3) - 8];
+        // Room for the integral image but not for the HSV map.
+        let mut small = vec![0u8; bytes_for::<u64>(5 * 4)];
         assert!(prepare(
             ImageView::new(&rgb, 4, 3).unwrap(),
             ImageView::new(&edges, 4, 3).unwrap(),
