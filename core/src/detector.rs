@@ -337,43 +337,114 @@ fn background_scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
         + bytes_for::<u32>(background_tmp_len(cfg, bw, gw))
 }
 
-/// Bytes of the region the stages share, one at a time.
-fn stage_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
+/// One buffer of [`detect`]'s scratch, for reports of where the memory goes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ScratchPart {
+    /// What it holds.
+    pub name: &'static str,
+    /// Its bytes (alignment included).
+    pub bytes: usize,
+    /// `false`: held for the whole frame; `true`: a stage's working memory, in the region the
+    /// stages share one at a time (the region is as large as the largest of them).
+    pub stage: bool,
+}
+
+/// Entries of [`scratch_parts`].
+pub const SCRATCH_PARTS: usize = 28;
+
+/// [`detect`]'s scratch buffer by buffer: the ones held for the whole frame, then each
+/// stage's share of the common region (largest over the layers). [`scratch_len`] is the sum
+/// of the first kind plus the largest of the second.
+pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart; SCRATCH_PARTS] {
     let c = &models.config;
-    let mut most = proposal_features::scratch_len(c.width, c.height)
-        .max(bytes_for::<u32>(triangle::scratch_len(
-            c.width,
-            cfg.background_radius,
-        )))
-        .max(prob_map::rank_scratch_len(cfg.max_proposals))
-        .max(prob_map::map_scratch_len(c.width, c.height))
-        .max(background_scratch_len(models, cfg));
+    let base = c.layers().first().map_or(0, fusion::scratch_elems);
+    let shared = if shares_edges(c) {
+        bytes_for::<u16>(base)
+    } else {
+        0
+    };
+    let n = largest_layer(c);
+    let e = cfg.max_atomic_edges;
+    let frame = c.width * c.height;
+    let mut layer = [0usize; 8];
     for l in c.layers() {
         let (w, h) = l.working_size();
-        let rect = fusion::scratch_elems(l);
-        most = most
-            .max(edges::detect_scratch_len(&cfg.edges, w, h))
-            .max(superpixels::scratch_len(&cfg.superpixels, w, h))
-            .max(atomic_edges::scratch_len(w, h, cfg.max_regions))
-            .max(occlusion::scratch_len(
-                w,
-                h,
-                cfg.max_regions,
-                cfg.max_atomic_edges,
-            ))
-            .max(orient::scratch_len(w, h))
-            .max(edge_boxes::scratch_len(
-                &cfg.edge_boxes,
-                w,
-                h,
-                cfg.proposals_per_layer,
-            ))
-            .max(bytes_for::<u16>(rect));
-        if c.ucm_contours {
-            most = most.max(ucm_stage_len(cfg.max_regions, cfg.max_atomic_edges));
+        let each = [
+            edges::detect_scratch_len(&cfg.edges, w, h),
+            superpixels::scratch_len(&cfg.superpixels, w, h),
+            atomic_edges::scratch_len(w, h, cfg.max_regions),
+            occlusion::scratch_len(w, h, cfg.max_regions, cfg.max_atomic_edges),
+            if c.ucm_contours {
+                ucm_stage_len(cfg.max_regions, cfg.max_atomic_edges)
+            } else {
+                0
+            },
+            orient::scratch_len(w, h),
+            edge_boxes::scratch_len(&cfg.edge_boxes, w, h, cfg.proposals_per_layer),
+            bytes_for::<u16>(fusion::scratch_elems(l)),
+        ];
+        for (m, x) in layer.iter_mut().zip(each) {
+            *m = (*m).max(x);
         }
     }
-    most
+    let held = |name, bytes| ScratchPart {
+        name,
+        bytes,
+        stage: false,
+    };
+    let stage = |name, bytes| ScratchPart {
+        name,
+        bytes,
+        stage: true,
+    };
+    [
+        held("R_1 shared edges", shared),
+        held("fusion sum over R_1", bytes_for::<u16>(base)),
+        held("frame occlusion map", bytes_for::<u16>(frame)),
+        held("pooled proposals", bytes_for::<Proposal>(cfg.max_proposals)),
+        held(
+            "layer proposals",
+            bytes_for::<Proposal>(cfg.proposals_per_layer),
+        ),
+        held("layer working image", bytes_for::<[u8; 3]>(n)),
+        held("layer edges", bytes_for::<u16>(n)),
+        held("layer fused edges", bytes_for::<u16>(n)),
+        held("layer superpixel labels", bytes_for::<u16>(n)),
+        held("layer atomic edge ids", bytes_for::<u16>(n)),
+        held("layer occlusion map", bytes_for::<u16>(n)),
+        held("layer orientation", bytes_for::<u16>(n)),
+        held("atomic edge table", bytes_for::<AtomicEdge>(e)),
+        held(
+            "occlusion features",
+            bytes_for::<[i32; occlusion::FEATURES]>(e),
+        ),
+        held("atomic edge scores", bytes_for::<u16>(e)),
+        held(
+            "proposal features",
+            bytes_for::<[i32; PROPOSAL_FEATURES]>(cfg.max_proposals),
+        ),
+        held("proposal scores", bytes_for::<u16>(cfg.max_proposals)),
+        held("background map", bytes_for::<u16>(frame)),
+        stage("edge detector", layer[0]),
+        stage("superpixels", layer[1]),
+        stage("atomic edges", layer[2]),
+        stage("occlusion edges", layer[3]),
+        stage("UCM", layer[4]),
+        stage("orientation", layer[5]),
+        stage("edge boxes", layer[6]),
+        stage("fusion crop", layer[7]),
+        stage(
+            "proposal features",
+            proposal_features::scratch_len(c.width, c.height),
+        ),
+        stage(
+            "output: background, ranking, probability map",
+            bytes_for::<u32>(triangle::scratch_len(c.width, cfg.background_radius))
+                .max(prob_map::rank_scratch_len(cfg.max_proposals))
+                .max(prob_map::map_scratch_len(c.width, c.height))
+                .max(background_scratch_len(models, cfg)),
+        ),
+    ]
 }
 
 /// True when R_1's edges are computed once and cut for the other layers: R_1 at the frame's
@@ -387,29 +458,18 @@ fn shares_edges(c: &PipelineConfig) -> bool {
 
 /// Scratch bytes [`detect`] needs for the bundle's frame size.
 pub fn scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
-    let c = &models.config;
-    let base = c.layers().first().map_or(0, fusion::scratch_elems);
-    let shared = if shares_edges(c) {
-        bytes_for::<u16>(base)
-    } else {
-        0
-    };
-    let n = largest_layer(c);
-    let e = cfg.max_atomic_edges;
-    shared
-        + bytes_for::<u16>(base)
-        + bytes_for::<u16>(c.width * c.height)
-        + bytes_for::<Proposal>(cfg.max_proposals)
-        + bytes_for::<Proposal>(cfg.proposals_per_layer)
-        + bytes_for::<[u8; 3]>(n)
-        + 6 * bytes_for::<u16>(n)
-        + bytes_for::<AtomicEdge>(e)
-        + bytes_for::<[i32; occlusion::FEATURES]>(e)
-        + bytes_for::<u16>(e)
-        + bytes_for::<[i32; PROPOSAL_FEATURES]>(cfg.max_proposals)
-        + bytes_for::<u16>(cfg.max_proposals)
-        + bytes_for::<u16>(c.width * c.height)
-        + stage_len(models, cfg)
+    let parts = scratch_parts(models, cfg);
+    let held: usize = parts.iter().filter(|p| !p.stage).map(|p| p.bytes).sum();
+    held + stage_len(&parts)
+}
+
+/// Bytes of the region the stages share, one at a time.
+fn stage_len(parts: &[ScratchPart]) -> usize {
+    parts
+        .iter()
+        .filter(|p| p.stage)
+        .map(|p| p.bytes)
+        .fold(0, usize::max)
 }
 
 /// The working memory of one frame.
@@ -895,7 +955,7 @@ pub fn detect(
     let box_features: &mut [[i32; PROPOSAL_FEATURES]] = arena.take(cfg.max_proposals)?;
     let box_scores: &mut [u16] = arena.take(cfg.max_proposals)?;
     let background: &mut [u16] = arena.take(w * h)?;
-    run.stage = arena.take(stage_len(models, cfg))?;
+    run.stage = arena.take(stage_len(&scratch_parts(models, cfg)))?;
 
     let search = proposals.is_none();
     if let (Some(shared), Some(near)) = (run.shared.as_deref_mut(), layers.first()) {
