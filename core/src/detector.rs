@@ -190,7 +190,9 @@ pub struct Report {
     /// The leading ranked boxes scoring above [`ProbConfig::min_score`]: the ones the
     /// probability map sums.
     pub strong: usize,
-    /// Ranked boxes that did not fit [`Output::boxes`].
+    /// Boxes scoring above [`ProbConfig::min_score`] that the NMS would have kept but that
+    /// came after [`ProbConfig::max_kept`] ranked boxes: missing from the box list and from
+    /// the probability map.
     pub detection_overflow: usize,
 }
 
@@ -1026,8 +1028,17 @@ pub fn detect(
         min_score: 0,
         ..cfg.prob
     };
-    let kept = prob_map::rank(&all, boxes, scores, &mut *run.stage, out.boxes)?;
+    let ranked = prob_map::rank_counted(
+        &all,
+        boxes,
+        scores,
+        cfg.prob.min_score,
+        &mut *run.stage,
+        out.boxes,
+    )?;
+    let kept = ranked.kept;
     report.detections = kept;
+    report.detection_overflow = ranked.overflow;
     let ranked = &out.boxes[..kept];
     observe(&Stage::Ranked { boxes: ranked });
     let strong = ranked

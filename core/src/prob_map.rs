@@ -108,6 +108,30 @@ pub fn rank(
     scratch: &mut [u8],
     out: &mut [ScoredBox],
 ) -> Result<usize, Error> {
+    rank_counted(config, boxes, scores, u16::MAX, scratch, out).map(|r| r.kept)
+}
+
+/// What [`rank_counted`] kept and what it had no room for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RankCount {
+    /// Boxes written to `out`.
+    pub kept: usize,
+    /// Boxes scoring above the count's floor that the NMS would have kept too (against the
+    /// kept boxes and each other) but that came after the list was full.
+    pub overflow: usize,
+}
+
+/// [`rank`], also counting the boxes scoring above `count_above` that the NMS would have
+/// kept had `max_kept` been larger: the search goes on past the full list, as far as those
+/// scores reach, remembering the extra survivors only by index.
+pub fn rank_counted(
+    config: &ProbConfig,
+    boxes: &[Proposal],
+    scores: &[u16],
+    count_above: u16,
+    scratch: &mut [u8],
+    out: &mut [ScoredBox],
+) -> Result<RankCount, Error> {
     if scores.len() != boxes.len() {
         return Err(Error::SizeMismatch {
             expected: (boxes.len(), 1),
@@ -141,19 +165,38 @@ pub fn rank(
     // (score descending, index ascending) is a total order, so the unstable sort is stable.
     order.sort_unstable_by(|&a, &b| score_of(b).cmp(&score_of(a)).then(a.cmp(&b)));
     let mut kept = 0;
-    for &i in order.iter() {
-        if kept == cap {
+    // Survivors past the full list, by index, in the positions of `order` already read.
+    let mut over = 0;
+    for p in 0..order.len() {
+        let Some(i) = order.get(p).copied() else {
             break;
-        }
+        };
         let Some(b) = boxes.get(i as usize) else {
             continue;
         };
+        if kept == cap && score_of(i) <= count_above {
+            break;
+        }
         let r = b.rect();
         let suppressed = out
             .get(..kept)
             .unwrap_or(&[])
             .iter()
             .any(|k| k.rect().iou_at_least(&r, num, den));
+        if kept == cap {
+            let by_extra = order.get(..over).unwrap_or(&[]).iter().any(|&e| {
+                boxes
+                    .get(e as usize)
+                    .is_some_and(|x| x.rect().iou_at_least(&r, num, den))
+            });
+            if !suppressed && !by_extra {
+                if let Some(slot) = order.get_mut(over) {
+                    *slot = i;
+                }
+                over += 1;
+            }
+            continue;
+        }
         if !suppressed {
             if let Some(o) = out.get_mut(kept) {
                 *o = ScoredBox {
@@ -168,7 +211,10 @@ pub fn rank(
             }
         }
     }
-    Ok(kept)
+    Ok(RankCount {
+        kept,
+        overflow: over,
+    })
 }
 
 /// Bytes of scratch [`probability_map`] needs for a `width` x `height` frame.
@@ -322,6 +368,55 @@ mod tests {
         let n = rank(config, boxes, scores, &mut scratch, &mut out).unwrap();
         out.truncate(n);
         out
+    }
+
+    #[test]
+    fn overflow_counts_the_survivors_past_a_full_list() {
+        let c = ProbConfig {
+            max_kept: 2,
+            ..ProbConfig::default()
+        };
+        // Scores falling with x. Box 2 overlaps 0 and box 4 overlaps 3 (IoU 0.82 each),
+        // so past the two kept boxes (0, 1) the NMS would keep 3 and 5: two strong ones above
+        // 0.5, and box 6 (0.4) above the lower floor only.
+        let boxes = [
+            p(0, 0, 10, 10),
+            p(20, 0, 10, 10),
+            p(1, 0, 10, 10),
+            p(40, 0, 10, 10),
+            p(41, 0, 10, 10),
+            p(60, 0, 10, 10),
+            p(80, 0, 10, 10),
+        ];
+        let s = [60000, 55000, 50000, 45000, 40000, 35000, 26000];
+        let mut scratch = vec![0u8; rank_scratch_len(boxes.len())];
+        let mut out = vec![ScoredBox::default(); 2];
+        let at = |floor: u16, scratch: &mut [u8], out: &mut [ScoredBox]| {
+            rank_counted(&c, &boxes, &s, floor, scratch, out).unwrap()
+        };
+        let r = at(32768, &mut scratch, &mut out);
+        assert_eq!(
+            r,
+            RankCount {
+                kept: 2,
+                overflow: 2
+            }
+        );
+        assert_eq!((out[0].x, out[1].x), (0, 20));
+        assert_eq!(at(16384, &mut scratch, &mut out).overflow, 3);
+        assert_eq!(at(u16::MAX, &mut scratch, &mut out).overflow, 0);
+        // Room for every survivor: nothing overflows, and `rank` agrees on what is kept.
+        let wide = ProbConfig { max_kept: 7, ..c };
+        let mut out = vec![ScoredBox::default(); 7];
+        let r = rank_counted(&wide, &boxes, &s, 0, &mut scratch, &mut out).unwrap();
+        assert_eq!(
+            r,
+            RankCount {
+                kept: 5,
+                overflow: 0
+            }
+        );
+        assert_eq!(rank(&wide, &boxes, &s, &mut scratch, &mut out), Ok(5));
     }
 
     #[test]

@@ -61,6 +61,7 @@ struct CoreRun {
     scores: Vec<u16>,
     ranked: Vec<ScoredBox>,
     strong: usize,
+    detection_overflow: usize,
     prob: Vec<u16>,
 }
 
@@ -129,6 +130,7 @@ fn core_run(models: &Models<'_>, cfg: &DetectorConfig, img: &image::RgbImage) ->
     boxes.truncate(report.detections);
     r.ranked = boxes;
     r.strong = report.strong;
+    r.detection_overflow = report.detection_overflow;
     r.prob = prob;
     r
 }
@@ -409,7 +411,7 @@ fn figures(
     // The ranking and the map alone: the core's boxes and scores, the background from the
     // core's frame map.
     let params = pipeline::prob_params(&cfg);
-    let (ranked, strong) = pipeline::rank_all(&params, &c.boxes, &core_scores);
+    let (ranked, strong, overflow) = pipeline::rank_all(&params, &c.boxes, &core_scores);
     let same_ranking = ranked.len() == c.ranked.len()
         && ranked.iter().zip(&c.ranked).all(|(a, b)| {
             a.rect == b.rect() && (a.score - f64::from(b.score) / 65536.0).abs() < 1e-12
@@ -419,6 +421,7 @@ fn figures(
         "ranking of the core's boxes and scores differs"
     );
     assert_eq!(strong, c.strong, "strong boxes of the core's ranking");
+    assert_eq!(overflow, c.detection_overflow, "ranking overflow");
     // The dense tie-break image needs the fusion sum, which the core does not show: the
     // float chain's (its inputs agree with the core's to about 1e-3, see `fused`).
     let bg = pipeline::background(&core_map, w, h, cfg.background_radius);

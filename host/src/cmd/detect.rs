@@ -230,6 +230,7 @@ struct FrameLog {
     atomic_edge_overflow: usize,
     layer_proposal_overflow: usize,
     proposal_overflow: usize,
+    detection_overflow: usize,
 }
 
 /// Box as `[x, y, w, h, score]` with the score in [0, 1].
@@ -344,6 +345,7 @@ pub fn run(args: Args) -> Result<()> {
                 atomic_edge_overflow: r.atomic_edge_overflow,
                 layer_proposal_overflow: r.layer_proposal_overflow,
                 proposal_overflow: r.proposal_overflow,
+                detection_overflow: r.detection_overflow,
             })
         })
         .collect::<Result<_>>()?;

@@ -192,6 +192,8 @@ pub struct FloatDetection {
     pub boxes: Vec<Proposal>,
     /// Proposals that did not fit the pool.
     pub proposal_overflow: usize,
+    /// Boxes above `min_score` the NMS would have kept past `max_kept`.
+    pub detection_overflow: usize,
     /// Their 20 features, real units.
     pub features: Vec<[f64; PROPOSAL_FEATURES]>,
     /// Their forest scores, [0, 1].
@@ -350,23 +352,24 @@ pub fn dense(cfg: &DetectorConfig, w: usize, h: usize, base: Rect, fused: &[f64]
     d
 }
 
-/// Ranks every box (score above 0, NMS, at most `max_kept`) and returns the ranked boxes and
-/// how many of the leading ones score above `min_score` (those the probability map sums).
+/// Ranks every box (score above 0, NMS, at most `max_kept`) and returns the ranked boxes, how
+/// many of the leading ones score above `min_score` (those the probability map sums), and how
+/// many boxes above `min_score` the NMS would have kept past `max_kept`.
 pub fn rank_all(
     params: &ProbParams,
     boxes: &[Proposal],
     scores: &[f64],
-) -> (Vec<RankedBox>, usize) {
+) -> (Vec<RankedBox>, usize, usize) {
     let all = ProbParams {
         min_score: 0.0,
         ..*params
     };
-    let ranked = prob_map::rank(&all, boxes, scores);
+    let (ranked, overflow) = prob_map::rank_counted(&all, boxes, scores, params.min_score);
     let strong = ranked
         .iter()
         .take_while(|b| b.score > params.min_score)
         .count();
-    (ranked, strong)
+    (ranked, strong, overflow)
 }
 
 /// A layer's working image: its rectangle of `rgb` (`width` pixels per row) resampled
@@ -648,7 +651,7 @@ pub fn detect_float_with(
         .map(|f| regressor::predict(&float.regressor, f))
         .collect();
     let params = prob_params(cfg);
-    let (ranked, strong) = rank_all(&params, &boxes, &scores);
+    let (ranked, strong, detection_overflow) = rank_all(&params, &boxes, &scores);
     let background = background(&run.frame_occ, w, h, cfg.background_radius);
     let dense = dense(cfg, w, h, run.fusion.base(), run.fusion.sum());
     let prob = prob_map::probability_map(
@@ -668,6 +671,7 @@ pub fn detect_float_with(
         dense,
         boxes,
         proposal_overflow: run.overflow,
+        detection_overflow,
         features,
         scores,
         ranked,
@@ -725,6 +729,7 @@ pub fn detect_image_float(
         report.atomic_edge_overflow += l.atomic_edge_overflow;
     }
     report.proposal_overflow = d.proposal_overflow;
+    report.detection_overflow = d.detection_overflow;
     report.proposals = d.boxes.len();
     report.detections = d.ranked.len();
     report.strong = d.strong;

@@ -49,14 +49,27 @@ impl Default for ProbParams {
 
 /// The ranked, suppressed boxes.
 pub fn rank(p: &ProbParams, boxes: &[Proposal], scores: &[f64]) -> Vec<RankedBox> {
+    rank_counted(p, boxes, scores, f64::INFINITY).0
+}
+
+/// [`rank`] and the number of boxes scoring above `count_above` that the NMS would also have
+/// kept with no `max_kept` limit.
+pub fn rank_counted(
+    p: &ProbParams,
+    boxes: &[Proposal],
+    scores: &[f64],
+    count_above: f64,
+) -> (Vec<RankedBox>, usize) {
     assert_eq!(boxes.len(), scores.len());
     let mut order: Vec<usize> = (0..boxes.len())
         .filter(|&i| scores[i] > p.min_score)
         .collect();
     order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
     let mut kept: Vec<RankedBox> = Vec::new();
+    let mut extra = 0;
     for i in order {
-        if kept.len() == p.max_kept {
+        let full = kept.len() >= p.max_kept;
+        if full && scores[i] <= count_above {
             break;
         }
         let r = boxes[i].rect();
@@ -69,9 +82,13 @@ pub fn rank(p: &ProbParams, boxes: &[Proposal], scores: &[f64]) -> Vec<RankedBox
                 rect: r,
                 score: scores[i],
             });
+            if full {
+                extra += 1;
+            }
         }
     }
-    kept
+    kept.truncate(p.max_kept);
+    (kept, extra)
 }
 
 fn coverage(boxes: &[RankedBox], width: usize, height: usize) -> Vec<f64> {
@@ -127,6 +144,39 @@ mod tests {
     use crate::reference::regressor::tests::{boxes, frame};
     use tod_core::prob_map as pm;
     use tod_core::ImageView;
+
+    #[test]
+    fn ranking_overflow_matches_float() {
+        let (w, h) = (192, 128);
+        let b = boxes(w, h, 400, 35);
+        let mut rng = crate::rng::Rng::new(36);
+        let scores: Vec<u16> = (0..b.len()).map(|_| rng.below(65536) as u16).collect();
+        let fs: Vec<f64> = scores.iter().map(|&s| f64::from(s) / 65536.0).collect();
+        let mut scratch = vec![0u8; pm::rank_scratch_len(b.len())];
+        let mut out = vec![pm::ScoredBox::default(); b.len()];
+        let mut seen = 0;
+        for max_kept in [1, 5, 20, 1000] {
+            for floor in [0u16, 16384, 40000] {
+                let c = pm::ProbConfig {
+                    max_kept,
+                    ..pm::ProbConfig::default()
+                };
+                let r = pm::rank_counted(&c, &b, &scores, floor, &mut scratch, &mut out).unwrap();
+                let p = ProbParams {
+                    max_kept,
+                    ..ProbParams::default()
+                };
+                let (fr, extra) = rank_counted(&p, &b, &fs, f64::from(floor) / 65536.0);
+                assert_eq!(
+                    (r.kept, r.overflow),
+                    (fr.len(), extra),
+                    "{max_kept} {floor}"
+                );
+                seen += r.overflow;
+            }
+        }
+        assert!(seen > 0, "some list overflowed");
+    }
 
     #[test]
     fn map_matches_float() {
