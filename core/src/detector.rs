@@ -511,7 +511,24 @@ fn working_image(
     out: &mut [[u8; 3]],
 ) -> Result<(), Error> {
     let (ww, wh) = layer.working_size();
-    resize_rgb(rgb.crop(layer.rect)?, ww, wh, out)
+    let crop = rgb.crop(layer.rect)?;
+    if (ww, wh) != (crop.width(), crop.height()) {
+        return resize_rgb(crop, ww, wh, out);
+    }
+    // At the frame's scale the resampling is the identity (every source position is a whole
+    // pixel): the rows are copied.
+    let got = out.len();
+    let rows = out
+        .get_mut(..ww * wh)
+        .ok_or(Error::BufferTooSmall {
+            needed: ww * wh,
+            got,
+        })?
+        .chunks_exact_mut(ww);
+    for (dst, src) in rows.zip(crop.rows()) {
+        dst.copy_from_slice(src);
+    }
+    Ok(())
 }
 
 impl Run<'_, '_> {
@@ -1062,4 +1079,28 @@ pub fn detect(
         map: ImageView::new(&out.prob[..w * h], w, h)?,
     });
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::vec;
+
+    #[test]
+    fn working_image_at_the_frame_scale_is_the_identity_resampling() {
+        let (w, h) = (37, 23);
+        let frame: std::vec::Vec<[u8; 3]> = (0..w * h)
+            .map(|i| [(i * 7) as u8, (i * 13 + 5) as u8, (i * 31) as u8])
+            .collect();
+        let rgb = ImageView::new(&frame, w, h).unwrap();
+        let rect = Rect::new(3, 5, 29, 17);
+        let layer = LayerFrame { rect, shift: 0 };
+        let mut copied = vec![[0u8; 3]; 29 * 17];
+        let mut resampled = vec![[0u8; 3]; 29 * 17];
+        working_image(rgb, &layer, &mut copied).unwrap();
+        resize_rgb(rgb.crop(rect).unwrap(), 29, 17, &mut resampled).unwrap();
+        assert_eq!(copied, resampled);
+        assert!(working_image(rgb, &layer, &mut copied[..10]).is_err());
+    }
 }
