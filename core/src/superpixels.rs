@@ -413,6 +413,9 @@ fn init_regions<C: Colour>(
 }
 
 /// Up to `max` sticky sweeps; returns the moves of the last sweep.
+/// Pixels the sweep tests at once for a quick skip of region interiors.
+const SKIP_RUN: usize = 16;
+
 fn sweeps<C: Colour>(
     regions: &mut [Region],
     lab: &mut [u16],
@@ -431,8 +434,29 @@ fn sweeps<C: Colour>(
             };
             let eup = if y > 0 { edges.row(y - 1) } else { None };
             let edn = edges.row(y + 1);
+            let inner_row = y > 0 && y + 1 < h;
+            let mut next = 0;
             for x in 0..w {
+                if x < next {
+                    continue;
+                }
                 let i = y * w + x;
+                // A run of SKIP_RUN pixels whose row (with one pixel either side) and rows
+                // above and below hold one label: each of them is skipped below, and as none
+                // moves, none of their neighbourhoods changes before its turn.
+                if inner_row && x > 0 && x + SKIP_RUN < w {
+                    let s = lab[i];
+                    let same = |a: usize, b: usize| {
+                        lab.get(a..b).is_some_and(|r| r.iter().all(|&v| v == s))
+                    };
+                    if same(i - 1, i + SKIP_RUN + 1)
+                        && same(i - w, i - w + SKIP_RUN)
+                        && same(i + w, i + w + SKIP_RUN)
+                    {
+                        next = x + SKIP_RUN;
+                        continue;
+                    }
+                }
                 let s = lab[i];
                 // Neighbours up, left, right, down: label (this pixel's own outside the
                 // image), edge value and whether it exists. Labels first: most pixels are
@@ -444,7 +468,9 @@ fn sweeps<C: Colour>(
                     if nv[2] { lab[i + 1] } else { s },
                     if nv[3] { lab[i + w] } else { s },
                 ];
-                if nl == [s; 4] {
+                // Element by element: comparing the array as a whole reads the four labels
+                // back as one word right after storing them one by one, which stalls.
+                if nl[0] == s && nl[1] == s && nl[2] == s && nl[3] == s {
                     continue;
                 }
                 let ne = [
