@@ -552,6 +552,11 @@ impl Scorer<'_> {
                 let Some(l) = self.links.get(k).copied() else {
                     break;
                 };
+                // The weight test first: it needs no read of the neighbour.
+                let nq = ((u64::from(qi) * u64::from(l.a)) >> 16) as u32;
+                if nq < self.min_affinity {
+                    continue;
+                }
                 let j = l.j as usize;
                 let Some(gj) = self.groups.get(j) else {
                     continue;
@@ -561,10 +566,6 @@ impl Scorer<'_> {
                     && usize::from(gj.y0) > y0
                     && usize::from(gj.y1) < y1;
                 if !inside {
-                    continue;
-                }
-                let nq = ((u64::from(qi) * u64::from(l.a)) >> 16) as u32;
-                if nq < self.min_affinity {
                     continue;
                 }
                 // A group strictly inside the ring has its anchor in the box.
