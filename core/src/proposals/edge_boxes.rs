@@ -61,7 +61,7 @@
 //!
 //! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists then
 //! the column jump table, raw group masses then the row jump table) and 2 u64 integral images, 28 bytes, so **28 MB per Mpixel**, plus per group
-//! (`max_groups`, default 65536: 6.1 MB) 93 bytes, 8 bytes per affinity link (`max_affinities`,
+//! (`max_groups`, default 65536: 6.0 MB) 92 bytes, 8 bytes per affinity link (`max_affinities`,
 //! default 2^19: 4.2 MB), 20 bytes per candidate and 8 per perimeter length.
 
 use super::prior::SizePrior;
@@ -202,6 +202,20 @@ struct Acc {
     ss: i64,
 }
 
+/// A group's state while one box is scored, in one place so that reaching it touches one
+/// cache line.
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+struct Mark {
+    /// The tick of the box that last reached the group (bits 0-30) and [`QUEUED`].
+    stamp: u32,
+    /// Its weight q for that box, Q0.16.
+    q: u32,
+}
+
+/// The bit of [`Mark::stamp`] set while the group waits in the queue.
+const QUEUED: u32 = 1 << 31;
+
 /// One affinity link: neighbour group and affinity (Q0.16).
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
@@ -233,8 +247,8 @@ pub fn scratch_len(config: &EdgeBoxConfig, width: usize, height: usize, capacity
         + 2 * bytes_for::<u64>(ni)
         + bytes_for::<Group>(g)
         + bytes_for::<Acc>(g)
-        + 4 * bytes_for::<u32>(g)
-        + bytes_for::<u8>(g)
+        + 2 * bytes_for::<u32>(g)
+        + bytes_for::<Mark>(g)
         + bytes_for::<Link>(config.max_affinities as usize)
         + bytes_for::<u64>(2 * (width + height) + 1)
         + bytes_for::<Proposal>(cand_cap(config, capacity))
@@ -345,9 +359,8 @@ struct Scorer<'s> {
     pi: &'s [u64],
     den: &'s [u64],
     min_affinity: u32,
-    stamp: &'s mut [u32],
-    q: &'s mut [u32],
-    inq: &'s mut [u8],
+    /// Per group: the box it was last reached for, whether it is queued, its weight.
+    marks: &'s mut [Mark],
     queue: &'s mut [u32],
     tick: u32,
 }
@@ -406,8 +419,8 @@ impl Scorer<'_> {
 
     /// Starts a new box: a fresh stamp marks the groups it reaches.
     fn next_tick(&mut self) {
-        if self.tick == u32::MAX {
-            self.stamp.fill(0);
+        if self.tick == QUEUED - 1 {
+            self.marks.fill(Mark::default());
             self.tick = 0;
         }
         self.tick += 1;
@@ -427,36 +440,27 @@ impl Scorer<'_> {
     ) {
         let cap = self.queue.len();
         let tick = self.tick;
-        if self.stamp.get(g) != Some(&tick) {
-            if let Some(s) = self.stamp.get_mut(g) {
-                *s = tick;
-            }
-            if let Some(x) = self.q.get_mut(g) {
-                *x = 0;
-            }
-            if let Some(x) = self.inq.get_mut(g) {
-                *x = 0;
-            }
+        let Some(mark) = self.marks.get_mut(g) else {
+            return;
+        };
+        if mark.stamp & !QUEUED != tick {
+            *mark = Mark { stamp: tick, q: 0 };
         }
-        let cur = self.q.get(g).copied().unwrap_or(u32::MAX);
+        let cur = mark.q;
         if q <= cur {
             return;
         }
-        if let Some(x) = self.q.get_mut(g) {
-            *x = q;
-        }
-        if anchored {
-            let m = u64::from(self.groups.get(g).map_or(0, |gr| gr.m));
-            *sub += ((m * u64::from(q)) >> 16) - ((m * u64::from(cur)) >> 16);
-        }
-        if self.inq.get(g) == Some(&0) && *len < cap {
+        mark.q = q;
+        if mark.stamp & QUEUED == 0 && *len < cap {
+            mark.stamp |= QUEUED;
             if let Some(s) = self.queue.get_mut((head + *len) % cap) {
                 *s = g as u32;
             }
             *len += 1;
-            if let Some(x) = self.inq.get_mut(g) {
-                *x = 1;
-            }
+        }
+        if anchored {
+            let m = u64::from(self.groups.get(g).map_or(0, |gr| gr.m));
+            *sub += ((m * u64::from(q)) >> 16) - ((m * u64::from(cur)) >> 16);
         }
     }
 
@@ -540,10 +544,13 @@ impl Scorer<'_> {
             let i = self.queue.get(head).copied().unwrap_or(0) as usize;
             head = (head + 1) % cap;
             len -= 1;
-            if let Some(x) = self.inq.get_mut(i) {
-                *x = 0;
-            }
-            let qi = self.q.get(i).copied().unwrap_or(0);
+            let qi = match self.marks.get_mut(i) {
+                Some(mark) => {
+                    mark.stamp &= !QUEUED;
+                    mark.q
+                }
+                None => 0,
+            };
             let Some(gi) = self.groups.get(i) else {
                 continue;
             };
@@ -1048,10 +1055,8 @@ pub fn propose(
         };
     }
 
-    let stamp: &mut [u32] = arena.take(gcap + 1)?;
-    let q: &mut [u32] = arena.take(gcap + 1)?;
+    let marks: &mut [Mark] = arena.take(gcap + 1)?;
     let queue: &mut [u32] = arena.take(gcap + 1)?;
-    let inq: &mut [u8] = arena.take(gcap + 1)?;
     let cands: &mut [Proposal] = arena.take(cand_cap(config, out.len()))?;
     let mut sc = Scorer {
         w,
@@ -1065,9 +1070,7 @@ pub fn propose(
         pi: pi_img,
         den,
         min_affinity: u32::from(config.min_affinity),
-        stamp,
-        q,
-        inq,
+        marks,
         queue,
         tick: 0,
     };
