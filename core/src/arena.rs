@@ -33,6 +33,11 @@ impl<'a> Arena<'a> {
         self.used
     }
 
+    /// The bytes not handed out yet (for a stage that carves its own buffers from them).
+    pub fn rest(self) -> &'a mut [u8] {
+        self.rest
+    }
+
     /// `n` zeroed elements of `T`, aligned, or `BufferTooSmall` (with the bytes still needed).
     pub fn take<T: Pod>(&mut self, n: usize) -> Result<&'a mut [T], Error> {
         let buf = core::mem::take(&mut self.rest);
@@ -82,5 +87,7 @@ mod tests {
         assert!(matches!(e, Error::BufferTooSmall { .. }));
         // A failed take leaves the rest usable.
         assert!(a.take::<u16>(4).is_ok());
+        let used = a.used();
+        assert_eq!(a.rest().len(), 63 - used);
     }
 }

@@ -352,7 +352,7 @@ pub struct ScratchPart {
 }
 
 /// Entries of [`scratch_parts`].
-pub const SCRATCH_PARTS: usize = 28;
+pub const SCRATCH_PARTS: usize = 27;
 
 /// [`detect`]'s scratch buffer by buffer: the ones held for the whole frame, then each
 /// stage's share of the common region (largest over the layers). [`scratch_len`] is the sum
@@ -375,7 +375,8 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
             edges::detect_scratch_len(&cfg.edges, w, h),
             superpixels::scratch_len(&cfg.superpixels, w, h),
             atomic_edges::scratch_len(w, h, cfg.max_regions),
-            occlusion::scratch_len(w, h, cfg.max_regions, cfg.max_atomic_edges),
+            bytes_for::<[i32; occlusion::FEATURES]>(cfg.max_atomic_edges)
+                + occlusion::scratch_len(w, h, cfg.max_regions, cfg.max_atomic_edges),
             if c.ucm_contours {
                 ucm_stage_len(cfg.max_regions, cfg.max_atomic_edges)
             } else {
@@ -416,21 +417,16 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
         held("layer occlusion map", bytes_for::<u16>(n)),
         held("layer orientation", bytes_for::<u16>(n)),
         held("atomic edge table", bytes_for::<AtomicEdge>(e)),
-        held(
-            "occlusion features",
-            bytes_for::<[i32; occlusion::FEATURES]>(e),
-        ),
         held("atomic edge scores", bytes_for::<u16>(e)),
         held(
             "proposal features",
             bytes_for::<[i32; PROPOSAL_FEATURES]>(cfg.max_proposals),
         ),
         held("proposal scores", bytes_for::<u16>(cfg.max_proposals)),
-        held("background map", bytes_for::<u16>(frame)),
         stage("edge detector", layer[0]),
         stage("superpixels", layer[1]),
         stage("atomic edges", layer[2]),
-        stage("occlusion edges", layer[3]),
+        stage("occlusion features and edges", layer[3]),
         stage("UCM", layer[4]),
         stage("orientation", layer[5]),
         stage("edge boxes", layer[6]),
@@ -439,12 +435,13 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
             "proposal features",
             proposal_features::scratch_len(c.width, c.height),
         ),
+        stage("ranking", prob_map::rank_scratch_len(cfg.max_proposals)),
         stage(
-            "output: background, ranking, probability map",
-            bytes_for::<u32>(triangle::scratch_len(c.width, cfg.background_radius))
-                .max(prob_map::rank_scratch_len(cfg.max_proposals))
-                .max(prob_map::map_scratch_len(c.width, c.height))
-                .max(background_scratch_len(models, cfg)),
+            "background map, dense image, probability map",
+            bytes_for::<u16>(frame)
+                + bytes_for::<u32>(triangle::scratch_len(c.width, cfg.background_radius))
+                    .max(prob_map::map_scratch_len(c.width, c.height))
+                    .max(background_scratch_len(models, cfg)),
         ),
     ]
 }
@@ -497,7 +494,6 @@ struct Run<'m, 'a> {
     occ: &'a mut [u16],
     orient: &'a mut [u16],
     table: &'a mut [AtomicEdge],
-    occ_features: &'a mut [[i32; occlusion::FEATURES]],
     edge_scores: &'a mut [u16],
     props: &'a mut [Proposal],
     stage: &'a mut [u8],
@@ -631,10 +627,12 @@ impl Run<'_, '_> {
             edge_id,
             table,
         });
-        let feats = &mut self.occ_features[..count.count];
-        occlusion::features(
-            img, fused, labels, regions, edge_id, table, self.stage, feats,
-        )?;
+        // The features live in the stage region, ahead of the stage's own scratch: the
+        // classifier reads them once, right after.
+        let mut arena = Arena::new(&mut *self.stage);
+        let feats: &mut [[i32; occlusion::FEATURES]] = arena.take(count.count)?;
+        let tmp = arena.rest();
+        occlusion::features(img, fused, labels, regions, edge_id, table, tmp, feats)?;
         observe(&Stage::OcclusionFeatures {
             layer: k,
             features: feats,
@@ -966,14 +964,12 @@ pub fn detect(
         occ: arena.take(n)?,
         orient: arena.take(n)?,
         table: arena.take(e)?,
-        occ_features: arena.take(e)?,
         edge_scores: arena.take(e)?,
         stage: &mut [],
         report: Report::default(),
     };
     let box_features: &mut [[i32; PROPOSAL_FEATURES]] = arena.take(cfg.max_proposals)?;
     let box_scores: &mut [u16] = arena.take(cfg.max_proposals)?;
-    let background: &mut [u16] = arena.take(w * h)?;
     run.stage = arena.take(stage_len(&scratch_parts(models, cfg)))?;
 
     let search = proposals.is_none();
@@ -1004,16 +1000,6 @@ pub fn detect(
     }
     let frame_occ = ImageView::new(&*run.frame_occ, w, h)?;
     observe(&Stage::FrameOcclusion { map: frame_occ });
-    // The background of the probability map: the occlusion edges spread by a triangle
-    // filter, so pixels inside and near edge structure outrank flat road.
-    {
-        let tmp = Arena::new(&mut *run.stage)
-            .take::<u32>(triangle::scratch_len(w, cfg.background_radius))?;
-        triangle::smooth(frame_occ, cfg.background_radius, tmp, background)?;
-        // Spread over the whole background band, so its levels stay distinct.
-        fusion::normalise_max(background);
-    }
-    let background_view = ImageView::new(&*background, w, h)?;
     let boxes: &[Proposal] = match proposals {
         Some(given) => given,
         None => &run.pool[..run.pooled],
@@ -1063,16 +1049,30 @@ pub fn detect(
         .take_while(|b| b.score > cfg.prob.min_score)
         .count();
     report.strong = strong;
+    // The background of the probability map, in the stage region (free again): the occlusion
+    // edges spread by a triangle filter, so pixels inside and near edge structure outrank
+    // flat road.
+    let mut arena = Arena::new(&mut *run.stage);
+    let background: &mut [u16] = arena.take(w * h)?;
+    let rest = arena.rest();
+    {
+        let frame_occ = ImageView::new(&*run.frame_occ, w, h)?;
+        let tmp =
+            Arena::new(&mut *rest).take::<u32>(triangle::scratch_len(w, cfg.background_radius))?;
+        triangle::smooth(frame_occ, cfg.background_radius, tmp, background)?;
+        // Spread over the whole background band, so its levels stay distinct.
+        fusion::normalise_max(background);
+    }
     // The frame occlusion map has been read: its memory takes the dense tie-break image.
-    dense_map(cfg, base, run.acc, (w, h), &mut *run.stage, run.frame_occ)?;
+    dense_map(cfg, base, run.acc, (w, h), &mut *rest, run.frame_occ)?;
     prob_map::probability_map(
         &cfg.prob,
         &ranked[..strong],
-        Some(background_view),
+        Some(ImageView::new(&*background, w, h)?),
         Some(ImageView::new(&*run.frame_occ, w, h)?),
         w,
         h,
-        &mut *run.stage,
+        &mut *rest,
         out.prob,
     )?;
     observe(&Stage::Probability {
