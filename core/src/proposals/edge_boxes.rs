@@ -62,7 +62,8 @@
 //! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists then
 //! the column jump table, raw group masses then the row jump table) and 2 u64 integral images, 28 bytes, so **28 MB per Mpixel**, plus per group
 //! (`max_groups`, default 65536: 6.0 MB) 92 bytes, 8 bytes per affinity link (`max_affinities`,
-//! default 2^19: 4.2 MB), 20 bytes per candidate and 8 per perimeter length.
+//! default 2^19: 4.2 MB), 24 bytes per candidate (the box, and its place in the area-sorted
+//! list the NMS searches) and 8 per perimeter length.
 
 use super::prior::SizePrior;
 use super::{Proposal, ProposalCount};
@@ -252,6 +253,7 @@ pub fn scratch_len(config: &EdgeBoxConfig, width: usize, height: usize, capacity
         + bytes_for::<Link>(config.max_affinities as usize)
         + bytes_for::<u64>(2 * (width + height) + 1)
         + bytes_for::<Proposal>(cand_cap(config, capacity))
+        + bytes_for::<u32>(cand_cap(config, capacity))
 }
 
 /// Smallest difference of two orientations mod π, π/65536 units.
@@ -1058,6 +1060,7 @@ pub fn propose(
     let marks: &mut [Mark] = arena.take(gcap + 1)?;
     let queue: &mut [u32] = arena.take(gcap + 1)?;
     let cands: &mut [Proposal] = arena.take(cand_cap(config, out.len()))?;
+    let by_area: &mut [u32] = arena.take(cand_cap(config, out.len()))?;
     let mut sc = Scorer {
         w,
         h,
@@ -1276,29 +1279,63 @@ pub fn propose(
             .then(a.h.cmp(&b.h))
             .then(a.w.cmp(&b.w))
     });
-    let mut beta = u64::from(config.beta);
-    let mut nk = 0usize;
-    for k in 0..kept {
-        let c = list[k];
-        let r = c.rect();
-        if list[..nk]
-            .iter()
-            .any(|k| k.rect().iou_at_least(&r, beta, 65536))
-        {
-            continue;
-        }
-        list[nk] = c;
-        nk += 1;
-        if config.eta < 65536 && beta > 32768 {
-            beta = (beta * u64::from(config.eta)) >> 16;
-        }
-    }
+    let nk = nms(list, config.beta, config.eta, by_area);
     let count = nk.min(out.len());
     out[..count].copy_from_slice(&list[..count]);
     Ok(ProposalCount {
         count,
         overflow: nk - count + dropped,
     })
+}
+
+/// Greedy NMS of `list` (best first) in place: a box is dropped when its IoU with a kept one
+/// is at least β (Q0.16, starting at `beta` and multiplied by `eta` after each kept box while
+/// above ½); returns the kept count, the kept boxes first in their order. `by_area` holds at
+/// least `list.len()` entries.
+fn nms(list: &mut [Proposal], beta: u32, eta: u32, by_area: &mut [u32]) -> usize {
+    let kept = list.len().min(by_area.len());
+    let mut beta = u64::from(beta);
+    let mut nk = 0usize;
+    // Positions of the kept boxes in `list`, ordered by area (ties by position): a box can
+    // only be suppressed by one whose area is within a factor β of its own (IoU ≤ smaller /
+    // larger area), so only that stretch is tested. The verdict is that of testing them all.
+    for k in 0..kept {
+        let c = list[k];
+        let r = c.rect();
+        let a = r.area();
+        // Areas b with b·2^16 ≥ β·a and a·2^16 ≥ β·b.
+        let lo = (u128::from(beta) * u128::from(a)).div_ceil(65536);
+        let hi = (u128::from(a) << 16)
+            .checked_div(u128::from(beta))
+            .unwrap_or(u128::MAX);
+        let area_at = |i: &u32| {
+            list.get(*i as usize)
+                .map_or(0, |b| u128::from(b.rect().area()))
+        };
+        let keys = &by_area[..nk];
+        let first = keys.partition_point(|i| area_at(i) < lo);
+        let suppressed = keys[first..]
+            .iter()
+            .take_while(|i| area_at(i) <= hi)
+            .any(|&i| {
+                list.get(i as usize)
+                    .is_some_and(|kb| kb.rect().iou_at_least(&r, beta, 65536))
+            });
+        if suppressed {
+            continue;
+        }
+        list[nk] = c;
+        // After the boxes of a smaller or equal area (positions grow, so ties stay in order).
+        let at = by_area[..nk]
+            .partition_point(|i| list.get(*i as usize).map_or(0, |b| b.rect().area()) <= a);
+        by_area.copy_within(at..nk, at + 1);
+        by_area[at] = nk as u32;
+        nk += 1;
+        if eta < 65536 && beta > 32768 {
+            beta = (beta * u64::from(eta)) >> 16;
+        }
+    }
+    nk
 }
 
 /// The 8-neighbourhood.
@@ -1640,6 +1677,45 @@ mod tests {
             let (c, s) = cos_sin_double(o as u16);
             let back = half_angle(c * 1000, s * 1000);
             assert!(odiff(back, o as u16) <= 8, "{o} -> {back}");
+        }
+    }
+
+    /// The area-ordered NMS against testing every kept box, on random overlapping boxes.
+    #[test]
+    fn nms_keeps_what_testing_every_kept_box_keeps() {
+        let mut s = 11u32;
+        let mut next = |m: u32| {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (s >> 8) % m
+        };
+        for (beta, eta) in [(49152, 65536), (49152, 60000), (65536, 65536), (0, 65536)] {
+            let mut list: Vec<Proposal> = (0..400)
+                .map(|i| Proposal {
+                    x: next(60),
+                    y: next(60),
+                    w: 1 + next(40),
+                    h: 1 + next(40),
+                    score: 1000 - i,
+                })
+                .collect();
+            let mut naive = Vec::new();
+            let mut b = u64::from(beta);
+            for c in &list {
+                if naive
+                    .iter()
+                    .any(|k: &Proposal| k.rect().iou_at_least(&c.rect(), b, 65536))
+                {
+                    continue;
+                }
+                naive.push(*c);
+                if eta < 65536 && b > 32768 {
+                    b = (b * u64::from(eta)) >> 16;
+                }
+            }
+            let mut by_area = vec![0u32; list.len()];
+            let n = nms(&mut list, beta, eta, &mut by_area);
+            assert_eq!(&list[..n], &naive[..], "beta {beta} eta {eta}");
+            assert!(n > 1 || beta == 0, "{n}");
         }
     }
 
