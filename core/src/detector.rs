@@ -419,7 +419,7 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
         held("atomic edge table", bytes_for::<AtomicEdge>(e)),
         held("atomic edge scores", bytes_for::<u16>(e)),
         held(
-            "proposal features",
+            "proposal feature vectors",
             bytes_for::<[i32; PROPOSAL_FEATURES]>(cfg.max_proposals),
         ),
         held("proposal scores", bytes_for::<u16>(cfg.max_proposals)),
@@ -432,7 +432,7 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
         stage("edge boxes", layer[6]),
         stage("fusion crop", layer[7]),
         stage(
-            "proposal features",
+            "proposal features: integral image, HSV map",
             proposal_features::scratch_len(c.width, c.height),
         ),
         stage("ranking", prob_map::rank_scratch_len(cfg.max_proposals)),

@@ -142,24 +142,25 @@ pub fn run(args: Args) -> Result<()> {
     );
     let mut parts = detector::scratch_parts(&models, &cfg).to_vec();
     parts.sort_by(|a, b| b.bytes.cmp(&a.bytes).then(a.name.cmp(b.name)));
+    let mib = |b: usize| b as f64 / (1 << 20) as f64;
+    let held: usize = parts.iter().filter(|p| !p.stage).map(|p| p.bytes).sum();
     let region = parts
         .iter()
         .filter(|p| p.stage)
         .map(|p| p.bytes)
         .max()
         .unwrap_or(0);
-    println!(
-        "held for the frame (MiB), then the region the stages share ({:.2} MiB) and each stage's need:",
-        region as f64 / (1 << 20) as f64
-    );
-    for stage in [false, true] {
+    for (stage, title, total) in [
+        (false, "held for the whole frame", held),
+        (
+            true,
+            "stage region, the largest of (one stage at a time)",
+            region,
+        ),
+    ] {
+        println!("{title}: {:.2} MiB", mib(total));
         for p in parts.iter().filter(|p| p.stage == stage && p.bytes > 0) {
-            println!(
-                "  {:<1}{:<44} {:>8.2}",
-                if stage { "*" } else { " " },
-                p.name,
-                p.bytes as f64 / (1 << 20) as f64
-            );
+            println!("  {:<46} {:>8.2}", p.name, mib(p.bytes));
         }
     }
     Ok(())
