@@ -10,6 +10,12 @@
 //! error against the real-valued filter is the final rounding to the nearest integer (at most
 //! 0.5 LSB, half-up). Intermediate sums: a horizontal pass of at most (r+1)^2 · 65535 and a
 //! vertical pass of at most (r+1)^4 · 65535, below 2^32 for r ≤ 14.
+//!
+//! Radii 1 and 4 (the edge channels') run unrolled tap loops; the others (the probability
+//! map's radius 8) run sliding sums, a constant cost per pixel: the kernel is a box of r + 1
+//! taps convolved with itself. Their largest intermediate, a window sum plus the next box sum
+//! before the oldest leaves, is below (r+2)(r+1)^3 · 65535 < 2^32 for r ≤ 14. Every path
+//! gives the same integers (tested against the tap-by-tap filter for every radius).
 
 use crate::{Error, ImageView};
 
