@@ -232,6 +232,10 @@ pub fn smooth_rgb(
     Ok(())
 }
 
+/// Trees walked at once per location ([`EdgeForestModel::walk_lanes`]; the trained forests
+/// evaluate 4 per location).
+const WALK_LANES: usize = 4;
+
 /// Most segments a leaf can have (labels are bytes).
 const MAX_SEGMENTS: usize = 256;
 
@@ -308,70 +312,97 @@ pub fn votes(
             usize::from(rb) * cw + usize::from(cb),
         )
     });
+    // A feature's value at the patch whose corner is channel offset `base`: both decodings,
+    // then a select, so that the kind of feature is not a branch (any id is safe to pass).
+    let value = |base: usize, f: usize| {
+        let pair = f >= PIXEL_FEATURES;
+        let pixel = (f / (PATCH * PATCH)) * cn + (f % PATCH) * cw + (f / PATCH) % PATCH;
+        let g = if pair { f - PIXEL_FEATURES } else { 0 };
+        let (a, b) = pair_at[g % PAIRS];
+        let z = base + (g / PAIRS) * cn;
+        let v = at(ch.reg, base + if pair { 0 } else { pixel });
+        let d = at(ch.sim, z + a) - at(ch.sim, z + b);
+        if pair {
+            d
+        } else {
+            v
+        }
+    };
+    // The row's walks (location c, tree t) in order, [`WALK_LANES`] at a time.
+    let jobs = gw * per_loc;
+    let job = |r: usize, j: usize| {
+        let (c, t) = (j / per_loc, j % per_loc);
+        (r * cw + c, (((r + c) % 2) * per_loc + t) % trees)
+    };
     for r in 0..gh {
-        for c in 0..gw {
-            let base = r * cw + c;
-            let e0 = STRIDE * r * vw + STRIDE * c;
-            // The window's sample sums, shared by the location's two-segment leaves.
-            let mut total: Option<[u32; 3]> = None;
-            for t in 0..per_loc {
-                let tree = (((r + c) % 2) * per_loc + t) % trees;
-                let leaf = model.walk(tree, |f| {
-                    if f < PIXEL_FEATURES {
-                        let z = f / (PATCH * PATCH);
-                        let c = (f % (PATCH * PATCH)) / PATCH;
-                        return at(ch.reg, base + z * cn + (f % PATCH) * cw + c);
-                    }
-                    let g = f - PIXEL_FEATURES;
-                    let (a, b) = pair_at[g % PAIRS];
-                    let z = base + (g / PAIRS) * cn;
-                    at(ch.sim, z + a) - at(ch.sim, z + b)
+        let mut leaves = [0usize; WALK_LANES];
+        // The window's sample sums, shared by the location's two-segment leaves.
+        let mut total: Option<[u32; 3]> = None;
+        let (mut c, mut t) = (0, 0);
+        for j in 0..jobs {
+            let lane = j % WALK_LANES;
+            if lane == 0 {
+                let lanes: [(usize, usize); WALK_LANES] =
+                    core::array::from_fn(|l| job(r, (j + l).min(jobs - 1)));
+                leaves = model.walk_lanes(lanes.map(|l| l.1), |l, f| {
+                    value(lanes.get(l).map_or(0, |l| l.0), f)
                 });
-                if sharpen == 0 {
-                    for &p in model.bands(leaf, 0, 1) {
-                        if let Some(v) = votes.get_mut(e0 + tables.vote[usize::from(p)]) {
-                            *v = v.saturating_add(1);
-                        }
+            }
+            if t == 0 {
+                total = None;
+            }
+            let (e0, window) = (
+                STRIDE * r * vw + STRIDE * c,
+                (STRIDE * r + margin) * pw + STRIDE * c + margin,
+            );
+            let leaf = leaves[lane];
+            t += 1;
+            if t == per_loc {
+                (c, t) = (c + 1, 0);
+            }
+            if sharpen == 0 {
+                for &p in model.bands(leaf, 0, 1) {
+                    if let Some(v) = votes.get_mut(e0 + tables.vote[usize::from(p)]) {
+                        *v = v.saturating_add(1);
                     }
-                    continue;
                 }
-                let segments = usize::from(model.segments(leaf));
-                if segments < 2 {
-                    continue;
-                }
-                let window = (STRIDE * r + margin) * pw + STRIDE * c + margin;
-                if segments == 2 {
-                    let planes = window_planes(colour, planes_n, window, g, pw);
-                    let total = *total.get_or_insert_with(|| window_sums(&planes, g, pw));
-                    let leaf_votes = Votes {
-                        map: &mut *votes,
-                        stride: vw,
-                        at: e0,
-                    };
-                    two_segments(
-                        model, leaf, &planes, total, sharpen, &tables, pw, leaf_votes,
-                    );
-                    continue;
-                }
-                sharpen_leaf(
-                    model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg, &mut stats,
-                    &tables,
+                continue;
+            }
+            let segments = usize::from(model.segments(leaf));
+            if segments < 2 {
+                continue;
+            }
+            if segments == 2 {
+                let planes = window_planes(colour, planes_n, window, g, pw);
+                let total = *total.get_or_insert_with(|| window_sums(&planes, g, pw));
+                let leaf_votes = Votes {
+                    map: &mut *votes,
+                    stride: vw,
+                    at: e0,
+                };
+                two_segments(
+                    model, leaf, &planes, total, sharpen, &tables, pw, leaf_votes,
                 );
-                for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
-                    let p = usize::from(p);
-                    let q = usize::from(tables.seg[p]);
-                    let at = |q: usize| seg[q & SEG_MASK];
-                    let l = at(q);
-                    // A neighbour outside the window never differs.
-                    let differs = |n: u8| n != l && n != OUTSIDE;
-                    if differs(at(q - 1))
-                        || differs(at(q + 1))
-                        || differs(at(q - gg))
-                        || differs(at(q + gg))
-                    {
-                        if let Some(v) = votes.get_mut(e0 + tables.vote[p]) {
-                            *v = v.saturating_add(1);
-                        }
+                continue;
+            }
+            sharpen_leaf(
+                model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg, &mut stats,
+                &tables,
+            );
+            for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
+                let p = usize::from(p);
+                let q = usize::from(tables.seg[p]);
+                let at = |q: usize| seg[q & SEG_MASK];
+                let l = at(q);
+                // A neighbour outside the window never differs.
+                let differs = |n: u8| n != l && n != OUTSIDE;
+                if differs(at(q - 1))
+                    || differs(at(q + 1))
+                    || differs(at(q - gg))
+                    || differs(at(q + gg))
+                {
+                    if let Some(v) = votes.get_mut(e0 + tables.vote[p]) {
+                        *v = v.saturating_add(1);
                     }
                 }
             }

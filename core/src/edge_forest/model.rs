@@ -341,6 +341,51 @@ impl<'a> EdgeForestModel<'a> {
         0
     }
 
+    /// Walks `L` trees at once, a node of each per step, and returns the leaf index each
+    /// reaches: the same leaves as [`Self::walk`] of each tree (for trees `t < T`). The walks
+    /// are independent chains of loads (node record, feature, next record), so interleaving
+    /// them lets the memory latencies overlap. A walk that has reached its leaf stays there
+    /// (its record is read again, and `value` is called with the leaf index, whose result is
+    /// ignored) until every walk has; `value(lane, id)` must accept any `id`.
+    #[inline]
+    pub fn walk_lanes<const L: usize>(
+        &self,
+        trees: [usize; L],
+        mut value: impl FnMut(usize, usize) -> i32,
+    ) -> [usize; L] {
+        let nodes = self.bytes(self.nodes_at, NODE_LEN * self.nodes);
+        let mut k = trees.map(|t| self.tree_start(t));
+        let mut leaf = [0usize; L];
+        // Every child index is greater than its node, so each walk reaches its leaf within
+        // `nodes` steps.
+        for _ in 0..=self.nodes {
+            let mut active = false;
+            for lane in 0..L {
+                let (a, threshold, child) = match nodes
+                    .get(NODE_LEN * k[lane]..)
+                    .and_then(|r| r.first_chunk::<NODE_LEN>())
+                {
+                    Some(rec) => (
+                        u32::from_le_bytes([rec[0], rec[1], rec[2], rec[3]]),
+                        i32::from_le_bytes([rec[4], rec[5], rec[6], rec[7]]),
+                        u32::from_le_bytes([rec[8], rec[9], rec[10], rec[11]]),
+                    ),
+                    None => (0, 0, 0),
+                };
+                let left = value(lane, a as usize) < threshold;
+                let split = child != 0;
+                let next = child as usize + usize::from(!left);
+                k[lane] = if split { next } else { k[lane] };
+                leaf[lane] = a as usize;
+                active |= split;
+            }
+            if !active {
+                return leaf;
+            }
+        }
+        [0; L]
+    }
+
     /// Segment count of leaf `l` (≥ 1; 1 past the end).
     pub fn segments(&self, l: usize) -> u8 {
         self.data
