@@ -312,21 +312,17 @@ pub fn votes(
             usize::from(rb) * cw + usize::from(cb),
         )
     });
-    // A feature's value at the patch whose corner is channel offset `base`: both decodings,
-    // then a select, so that the kind of feature is not a branch (any id is safe to pass).
+    // A feature's value at the patch whose corner is channel offset `base` (any id is safe
+    // to pass: unknown ones read 0 or a value that is ignored).
     let value = |base: usize, f: usize| {
-        let pair = f >= PIXEL_FEATURES;
-        let pixel = (f / (PATCH * PATCH)) * cn + (f % PATCH) * cw + (f / PATCH) % PATCH;
-        let g = if pair { f - PIXEL_FEATURES } else { 0 };
+        if f < PIXEL_FEATURES {
+            let pixel = (f / (PATCH * PATCH)) * cn + (f % PATCH) * cw + (f / PATCH) % PATCH;
+            return at(ch.reg, base + pixel);
+        }
+        let g = f - PIXEL_FEATURES;
         let (a, b) = pair_at[g % PAIRS];
         let z = base + (g / PAIRS) * cn;
-        let v = at(ch.reg, base + if pair { 0 } else { pixel });
-        let d = at(ch.sim, z + a) - at(ch.sim, z + b);
-        if pair {
-            d
-        } else {
-            v
-        }
+        at(ch.sim, z + a) - at(ch.sim, z + b)
     };
     // The row's walks (location c, tree t) in order, [`WALK_LANES`] at a time.
     let jobs = gw * per_loc;

@@ -353,7 +353,10 @@ impl<'a> EdgeForestModel<'a> {
         trees: [usize; L],
         mut value: impl FnMut(usize, usize) -> i32,
     ) -> [usize; L] {
-        let nodes = self.bytes(self.nodes_at, NODE_LEN * self.nodes);
+        // The records as 12-byte arrays, so that a visit is one bounds check.
+        let nodes: &[[u8; NODE_LEN]] =
+            bytemuck::try_cast_slice(self.bytes(self.nodes_at, NODE_LEN * self.nodes))
+                .unwrap_or(&[]);
         let mut k = trees.map(|t| self.tree_start(t));
         let mut leaf = [0usize; L];
         // Every child index is greater than its node, so each walk reaches its leaf within
@@ -361,10 +364,7 @@ impl<'a> EdgeForestModel<'a> {
         for _ in 0..=self.nodes {
             let mut active = false;
             for lane in 0..L {
-                let (a, threshold, child) = match nodes
-                    .get(NODE_LEN * k[lane]..)
-                    .and_then(|r| r.first_chunk::<NODE_LEN>())
-                {
+                let (a, threshold, child) = match nodes.get(k[lane]) {
                     Some(rec) => (
                         u32::from_le_bytes([rec[0], rec[1], rec[2], rec[3]]),
                         i32::from_le_bytes([rec[4], rec[5], rec[6], rec[7]]),
