@@ -96,11 +96,13 @@ fn sample(e: &ImageView<'_, u16>, x: i64, y: i64) -> u64 {
     let (fx, fy) = ((x & 0xFFFF) as u64, (y & 0xFFFF) as u64);
     let x1 = (x0 + 1).min(e.width() - 1);
     let y1 = (y0 + 1).min(e.height() - 1);
-    let at = |x: usize, y: usize| u64::from(e.get(x, y).unwrap_or(0));
-    at(x0, y0) * (65536 - fx) * (65536 - fy)
-        + at(x1, y0) * fx * (65536 - fy)
-        + at(x0, y1) * (65536 - fx) * fy
-        + at(x1, y1) * fx * fy
+    let (r0, r1) = (e.row(y0), e.row(y1));
+    let at = |r: Option<&[u16]>, x: usize| r.and_then(|r| r.get(x)).map_or(0, |&v| u64::from(v));
+    // The four-term sum a·(1 − fx)(1 − fy) + b·fx(1 − fy) + c·(1 − fx)fy + d·fx·fy, factored
+    // by rows: the same integer (each row term is below 2^32, the total below 2^48).
+    let top = at(r0, x0) * (65536 - fx) + at(r0, x1) * fx;
+    let bottom = at(r1, x0) * (65536 - fx) + at(r1, x1) * fx;
+    top * (65536 - fy) + bottom * fy
 }
 
 /// Thins `edges` along the normals `orient` into `out` (tightly packed `width · height`).
@@ -129,11 +131,15 @@ pub fn suppress(
     }
     let r = i64::from(config.radius);
     for y in 0..h {
-        for x in 0..w {
-            let e = u64::from(edges.get(x, y).unwrap_or(0));
+        let (Some(erow), Some(orow)) = (edges.row(y), orient.row(y)) else {
+            return Err(Error::EmptyImage);
+        };
+        let out_row = out.get_mut(y * w..(y + 1) * w).unwrap_or(&mut []);
+        for (x, ((o, &ev), &ov)) in out_row.iter_mut().zip(erow).zip(orow).enumerate() {
+            let e = u64::from(ev);
             let mut keep = e;
             if e != 0 {
-                let (c, s) = cos_sin(orient.get(x, y).unwrap_or(0));
+                let (c, s) = cos_sin(ov);
                 let (px, py) = ((x as i64) << 16, (y as i64) << 16);
                 for d in -r..=r {
                     if d == 0 {
@@ -147,7 +153,7 @@ pub fn suppress(
                     }
                 }
             }
-            out[y * w + x] = keep as u16;
+            *o = keep as u16;
         }
     }
     // Border scaling, columns then rows (corners scaled twice, as the reference).
