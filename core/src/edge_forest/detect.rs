@@ -1223,6 +1223,113 @@ mod tests {
         assert!((15..=30).contains(&covering), "{covering} covering leaves");
     }
 
+    /// An `EDGF` section of random trees of uneven depth (g = 8, one-segment leaves, no
+    /// bands): node records in breadth-first order, children allocated as a pair at the end.
+    fn random_forest_section(trees: usize, seed: u32) -> Vec<u8> {
+        let mut s = seed;
+        let mut next = |n: u32| {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (s >> 8) % n
+        };
+        let (mut nodes, mut starts, mut leaves) = (Vec::new(), vec![0usize], 0u32);
+        for _ in 0..trees {
+            let root = nodes.len();
+            // (depth) per node still to decide, in allocation order.
+            let mut depth = vec![0u32];
+            nodes.push((0u32, 0i32, 0u32));
+            let mut i = 0;
+            while i < depth.len() {
+                let d = depth[i];
+                if d < 9 && (d < 2 || next(4) != 0) {
+                    let child = nodes.len();
+                    let f = next(FEATURES as u32);
+                    nodes[root + i] = (f, next(4000) as i32 - 2000, child as u32);
+                    nodes.push((0, 0, 0));
+                    nodes.push((0, 0, 0));
+                    depth.extend([d + 1, d + 1]);
+                } else {
+                    nodes[root + i] = (leaves, 0, 0);
+                    leaves += 1;
+                }
+                i += 1;
+            }
+            starts.push(nodes.len());
+        }
+        let g = 8;
+        let mut d = Vec::new();
+        let u16s = |d: &mut Vec<u8>, v: usize| d.extend_from_slice(&(v as u16).to_le_bytes());
+        let u32s = |d: &mut Vec<u8>, v: usize| d.extend_from_slice(&(v as u32).to_le_bytes());
+        u32s(&mut d, SECTION_VERSION as usize);
+        u32s(&mut d, CHANNEL_FORMAT as usize);
+        let channels = crate::channels::CHANNELS;
+        for v in [
+            IMAGE_PATCH,
+            g,
+            SHRINK,
+            STRIDE,
+            channels,
+            CELLS,
+            trees,
+            4.min(trees),
+        ] {
+            u16s(&mut d, v);
+        }
+        for v in [FEATURES, nodes.len(), leaves as usize, 0] {
+            u32s(&mut d, v);
+        }
+        u16s(&mut d, BANDS);
+        u16s(&mut d, 0);
+        u32s(&mut d, 0);
+        for &v in &starts {
+            u32s(&mut d, v);
+        }
+        for &(a, t, c) in &nodes {
+            u32s(&mut d, a as usize);
+            d.extend_from_slice(&t.to_le_bytes());
+            u32s(&mut d, c as usize);
+        }
+        for _ in 0..=leaves as usize * BANDS {
+            u32s(&mut d, 0);
+        }
+        d.extend(core::iter::repeat_n(1u8, leaves as usize));
+        d.extend(core::iter::repeat_n(0u8, leaves as usize * g * g));
+        d
+    }
+
+    /// The lock-step walk reaches the leaf of the one-tree walk, for every lane, with lanes
+    /// of different depths, repeated trees, and feature values that depend on the lane.
+    #[test]
+    fn walk_lanes_reaches_the_leaves_of_walk() {
+        for seed in 0..6u32 {
+            let section = random_forest_section(7, seed);
+            let model = EdgeForestModel::parse(&section).expect("random forest parses");
+            let hash = |lane: usize, f: usize, k: u32| {
+                let x = (f as u32 ^ (lane as u32) << 20).wrapping_mul(0x9E37_79B9) ^ k;
+                (x.wrapping_mul(0x85EB_CA6B) >> 16) as i32 - 32768 / 16
+            };
+            let mut depths = std::collections::BTreeSet::new();
+            let mut reached = std::collections::BTreeSet::new();
+            for k in 0..40u32 {
+                let trees = [0, 1, 2, 3].map(|l| ((k as usize) * 3 + l * (1 + k as usize % 3)) % 7);
+                let got = model.walk_lanes(trees, |lane, f| hash(lane, f, k));
+                for (lane, &t) in trees.iter().enumerate() {
+                    let mut visits = 0;
+                    let want = model.walk(t, |f| {
+                        visits += 1;
+                        hash(lane, f, k)
+                    });
+                    depths.insert(visits);
+                    reached.insert(want);
+                    assert_eq!(got[lane], want, "seed {seed}, case {k}, lane {lane}");
+                }
+                let one = model.walk_lanes([trees[0]], |_, f| hash(0, f, k));
+                assert_eq!(one[0], got[0]);
+            }
+            assert!(depths.len() >= 4, "walks of varied depth: {depths:?}");
+            assert!(reached.len() >= 10, "{} distinct leaves", reached.len());
+        }
+    }
+
     #[test]
     fn tap_offsets_agree_with_the_feature_decoder() {
         let (w, n) = (37usize, 37 * 29);
