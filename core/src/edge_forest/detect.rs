@@ -324,81 +324,83 @@ pub fn votes(
         let z = base + (g / PAIRS) * cn;
         at(ch.sim, z + a) - at(ch.sim, z + b)
     };
-    // The row's walks (location c, tree t) in order, [`WALK_LANES`] at a time.
-    let jobs = gw * per_loc;
-    let job = |r: usize, j: usize| {
-        let (c, t) = (j / per_loc, j % per_loc);
-        (r * cw + c, (((r + c) % 2) * per_loc + t) % trees)
-    };
+    // Locations of one parity of a row use the same trees: a group of [`WALK_LANES`] of
+    // them (columns c, c + 2, ...) walks each of its trees in lock-step, so that the walks
+    // share node records and read neighbouring channel values. The votes are counts (+0 or
+    // +1, saturating, so any order gives min(sum, 65535)), and a leaf's relabelling depends
+    // on its own location only, so the order of the leaves does not matter.
+    let groups = gw.div_ceil(2 * WALK_LANES);
     for r in 0..gh {
-        let mut leaves = [0usize; WALK_LANES];
-        // The window's sample sums, shared by the location's two-segment leaves.
-        let mut total: Option<[u32; 3]> = None;
-        let (mut c, mut t) = (0, 0);
-        for j in 0..jobs {
-            let lane = j % WALK_LANES;
-            if lane == 0 {
-                let lanes: [(usize, usize); WALK_LANES] =
-                    core::array::from_fn(|l| job(r, (j + l).min(jobs - 1)));
-                leaves = model.walk_lanes(lanes.map(|l| l.1), |l, f| {
-                    value(lanes.get(l).map_or(0, |l| l.0), f)
-                });
-            }
-            if t == 0 {
-                total = None;
-            }
-            let (e0, window) = (
-                STRIDE * r * vw + STRIDE * c,
-                (STRIDE * r + margin) * pw + STRIDE * c + margin,
-            );
-            let leaf = leaves[lane];
-            t += 1;
-            if t == per_loc {
-                (c, t) = (c + 1, 0);
-            }
-            if sharpen == 0 {
-                for &p in model.bands(leaf, 0, 1) {
-                    if let Some(v) = votes.get_mut(e0 + tables.vote[usize::from(p)]) {
-                        *v = v.saturating_add(1);
-                    }
+        for (parity, first) in [(r % 2, 0), ((r + 1) % 2, 1)] {
+            for k in 0..groups {
+                let c0 = first + 2 * WALK_LANES * k;
+                if c0 >= gw {
+                    continue;
                 }
-                continue;
-            }
-            let segments = usize::from(model.segments(leaf));
-            if segments < 2 {
-                continue;
-            }
-            if segments == 2 {
-                let planes = window_planes(colour, planes_n, window, g, pw);
-                let total = *total.get_or_insert_with(|| window_sums(&planes, g, pw));
-                let leaf_votes = Votes {
-                    map: &mut *votes,
-                    stride: vw,
-                    at: e0,
-                };
-                two_segments(
-                    model, leaf, &planes, total, sharpen, &tables, pw, leaf_votes,
-                );
-                continue;
-            }
-            sharpen_leaf(
-                model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg, &mut stats,
-                &tables,
-            );
-            for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
-                let p = usize::from(p);
-                let q = usize::from(tables.seg[p]);
-                let at = |q: usize| seg[q & SEG_MASK];
-                let l = at(q);
-                // A neighbour outside the window never differs.
-                let differs = |n: u8| n != l && n != OUTSIDE;
-                if differs(at(q - 1))
-                    || differs(at(q + 1))
-                    || differs(at(q - gg))
-                    || differs(at(q + gg))
-                {
-                    if let Some(v) = votes.get_mut(e0 + tables.vote[p]) {
-                        *v = v.saturating_add(1);
+                let last = c0 + 2 * ((gw - 1 - c0) / 2);
+                let cols: [usize; WALK_LANES] = core::array::from_fn(|l| (c0 + 2 * l).min(last));
+                let valid = (gw - c0).div_ceil(2).min(WALK_LANES);
+                // The windows' sample sums, shared by each location's two-segment leaves.
+                let mut totals: [Option<[u32; 3]>; WALK_LANES] = [None; WALK_LANES];
+                for t in 0..per_loc {
+                    let tree = (parity * per_loc + t) % trees;
+                    let leaves = model.walk_lanes([tree; WALK_LANES], |l, f| {
+                        value(r * cw + cols.get(l).copied().unwrap_or(0), f)
+                    });
+                    for (lane, (&leaf, &c)) in leaves.iter().zip(&cols).enumerate().take(valid) {
+                        let Some(total) = totals.get_mut(lane) else {
+                            continue;
+                        };
+                        let (e0, window) = (
+                            STRIDE * r * vw + STRIDE * c,
+                            (STRIDE * r + margin) * pw + STRIDE * c + margin,
+                        );
+                        if sharpen == 0 {
+                            for &p in model.bands(leaf, 0, 1) {
+                                if let Some(v) = votes.get_mut(e0 + tables.vote[usize::from(p)]) {
+                                    *v = v.saturating_add(1);
+                                }
+                            }
+                            continue;
+                        }
+                        let segments = usize::from(model.segments(leaf));
+                        if segments < 2 {
+                            continue;
+                        }
+                        if segments == 2 {
+                            let planes = window_planes(colour, planes_n, window, g, pw);
+                            let total = *total.get_or_insert_with(|| window_sums(&planes, g, pw));
+                            let leaf_votes = Votes {
+                                map: &mut *votes,
+                                stride: vw,
+                                at: e0,
+                            };
+                            two_segments(
+                                model, leaf, &planes, total, sharpen, &tables, pw, leaf_votes,
+                            );
+                            continue;
+                        }
+                        sharpen_leaf(
+                            model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg,
+                            &mut stats, &tables,
+                        );
+                        for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
+                            let p = usize::from(p);
+                            let q = usize::from(tables.seg[p]);
+                            let at = |q: usize| seg[q & SEG_MASK];
+                            let l = at(q);
+                            // A neighbour outside the window never differs.
+                            let differs = |n: u8| n != l && n != OUTSIDE;
+                            if differs(at(q - 1))
+                                || differs(at(q + 1))
+                                || differs(at(q - gg))
+                                || differs(at(q + gg))
+                            {
+                                if let Some(v) = votes.get_mut(e0 + tables.vote[p]) {
+                                    *v = v.saturating_add(1);
+                                }
+                            }
+                        }
                     }
                 }
             }
