@@ -498,22 +498,13 @@ fn two_segments(
         if m == 0 {
             continue;
         }
-        let at = |plane: &[u16]| -> [u16; MAX_OUT] {
-            let row = plane.get(i * pw..).unwrap_or(&[]);
-            row.first_chunk::<MAX_OUT>().copied().unwrap_or_else(|| {
-                let mut t = [0u16; MAX_OUT];
-                for (t, &v) in t.iter_mut().zip(row.iter().take(g)) {
-                    *t = v;
-                }
-                t
-            })
-        };
-        let (r0, r1, r2) = (at(planes[0]), at(planes[1]), at(planes[2]));
+        let [r0, r1, r2] = planes.map(|plane| plane.get(i * pw..i * pw + g).unwrap_or(&[]));
+        let at = |row: &[u16], j: usize| row.get(j).map_or(0, |&v| u32::from(v));
         while m != 0 {
-            let j = (m.trailing_zeros() as usize - 1) & (MAX_OUT - 1);
-            part[0] += u32::from(r0[j]);
-            part[1] += u32::from(r1[j]);
-            part[2] += u32::from(r2[j]);
+            let j = m.trailing_zeros() as usize - 1;
+            part[0] += at(r0, j);
+            part[1] += at(r1, j);
+            part[2] += at(r2, j);
             m &= m - 1;
         }
     }
