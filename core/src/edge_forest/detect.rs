@@ -451,14 +451,18 @@ fn window_planes(colour: &[u16], n: usize, window: usize, g: usize, pw: usize) -
 /// Sums of the three planes over the window's samples (even rows and columns), Q8.8 (at most
 /// 64 samples of 16 bits, so a `u32` holds them).
 fn window_sums(planes: &[&[u16]; 3], g: usize, pw: usize) -> [u32; 3] {
-    planes.map(|plane| {
-        let mut sum = 0u32;
+    let mut sums = [0u32; 3];
+    for (sum, plane) in sums.iter_mut().zip(planes) {
         for i in (0..g).step_by(2) {
             let row = plane.get(i * pw..i * pw + g).unwrap_or(&[]);
-            sum += row.iter().step_by(2).map(|&v| u32::from(v)).sum::<u32>();
+            // A full-width row as an array (unrolled); other widths by the iterator.
+            *sum += match row.first_chunk::<MAX_OUT>() {
+                Some(r) => (0..MAX_OUT / 2).map(|k| u32::from(r[2 * k])).sum::<u32>(),
+                None => row.iter().step_by(2).map(|&v| u32::from(v)).sum::<u32>(),
+            };
         }
-        sum
-    })
+    }
+    sums
 }
 
 /// Bits of the even columns of a [`rows::BitRows`] row (bit j + 1 = column j).
