@@ -32,7 +32,7 @@ use super::nms::{self, NmsConfig};
 use super::rows::{self, ROW_MASK};
 use super::{orient, pad};
 use crate::arena::{bytes_for, Arena};
-use crate::channels::{self, Channels};
+use crate::channels::{self, Channels, CHANNELS};
 use crate::{triangle, Error, ImageView};
 
 /// Largest frame side [`detect`] accepts (keeps every size computation far from overflow).
@@ -312,6 +312,21 @@ pub fn votes(
             usize::from(rb) * cw + usize::from(cb),
         )
     });
+    // The same offsets with the channel's plane offset added, for every pairwise feature, so
+    // that a pairwise split is one table load instead of a division, a remainder and a
+    // product (31 KB of stack; used when every offset fits in 32 bits, as for every frame
+    // `detect` accepts).
+    let tabled = CHANNELS
+        .checked_mul(cn)
+        .and_then(|n| n.checked_add(PATCH * cw + PATCH))
+        .is_some_and(|n| u32::try_from(n).is_ok());
+    let mut pair_taps = [(0u32, 0u32); PAIRS * CHANNELS];
+    if tabled {
+        for (g, t) in pair_taps.iter_mut().enumerate() {
+            let ((a, b), z) = (pair_at[g % PAIRS], (g / PAIRS) * cn);
+            *t = ((z + a) as u32, (z + b) as u32);
+        }
+    }
     // A feature's value at the patch whose corner is channel offset `base` (any id is safe
     // to pass: unknown ones read 0 or a value that is ignored).
     let value = |base: usize, f: usize| {
@@ -320,6 +335,10 @@ pub fn votes(
             return at(ch.reg, base + pixel);
         }
         let g = f - PIXEL_FEATURES;
+        if tabled {
+            let (a, b) = pair_taps.get(g).copied().unwrap_or_default();
+            return at(ch.sim, base + a as usize) - at(ch.sim, base + b as usize);
+        }
         let (a, b) = pair_at[g % PAIRS];
         let z = base + (g / PAIRS) * cn;
         at(ch.sim, z + a) - at(ch.sim, z + b)
