@@ -1239,8 +1239,9 @@ mod tests {
         assert!((15..=30).contains(&covering), "{covering} covering leaves");
     }
 
-    /// An `EDGF` section of random trees of uneven depth (g = 8, one-segment leaves, no
-    /// bands): node records in breadth-first order, children allocated as a pair at the end.
+    /// An `EDGF` section of random trees of uneven depth (g = 8, one-segment leaves, a
+    /// random band 0 of up to 12 pixels, possibly repeated): node records in breadth-first
+    /// order, children allocated as a pair at the end.
     fn random_forest_section(trees: usize, seed: u32) -> Vec<u8> {
         let mut s = seed;
         let mut next = |n: u32| {
@@ -1290,7 +1291,11 @@ mod tests {
         ] {
             u16s(&mut d, v);
         }
-        for v in [FEATURES, nodes.len(), leaves as usize, 0] {
+        let bands: Vec<Vec<u8>> = (0..leaves)
+            .map(|_| (0..next(13)).map(|_| next((g * g) as u32) as u8).collect())
+            .collect();
+        let pool: usize = bands.iter().map(Vec::len).sum();
+        for v in [FEATURES, nodes.len(), leaves as usize, pool] {
             u32s(&mut d, v);
         }
         u16s(&mut d, BANDS);
@@ -1304,11 +1309,19 @@ mod tests {
             d.extend_from_slice(&t.to_le_bytes());
             u32s(&mut d, c as usize);
         }
-        for _ in 0..=leaves as usize * BANDS {
-            u32s(&mut d, 0);
+        let mut at = 0;
+        u32s(&mut d, 0);
+        for band in &bands {
+            at += band.len();
+            for _ in 0..BANDS {
+                u32s(&mut d, at);
+            }
         }
         d.extend(core::iter::repeat_n(1u8, leaves as usize));
         d.extend(core::iter::repeat_n(0u8, leaves as usize * g * g));
+        for band in &bands {
+            d.extend_from_slice(band);
+        }
         d
     }
 
@@ -1344,6 +1357,62 @@ mod tests {
             assert!(depths.len() >= 4, "walks of varied depth: {depths:?}");
             assert!(reached.len() >= 10, "{} distinct leaves", reached.len());
         }
+    }
+
+    /// `votes` (walks in lock-step over same-tree groups, tabled pairwise offsets, leaves in
+    /// group order) against the plain order: every location, its trees one by one, each walk
+    /// reading features tap by tap ([`crate::edge_forest::features::value`]), band 0 voted
+    /// pixel by pixel (sharpen 0). Random forests, frames of random colours, tiny and odd
+    /// sizes (down to one grid location, grids narrower than a group).
+    #[test]
+    fn votes_match_walks_in_plain_order() {
+        use crate::edge_forest::features::value;
+        let mut tested = 0;
+        for (case, &(w, h)) in [(40, 36), (35, 47), (34, 34), (71, 40), (48, 35), (90, 53)]
+            .iter()
+            .enumerate()
+        {
+            let section = random_forest_section(3 + case % 4, 100 + case as u32);
+            let model = EdgeForestModel::parse(&section).expect("random forest parses");
+            let mut s = case as u32 * 7919 + 1;
+            let rgb: Vec<[u8; 3]> = (0..w * h)
+                .map(|i| {
+                    s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    let (x, y) = (i % w, i / w);
+                    let base = if (x / 7 + y / 5) % 3 == 0 { 30 } else { 160 };
+                    [base + (s >> 28) as u8, (s >> 20) as u8, (s >> 12) as u8 / 2]
+                })
+                .collect();
+            let view = ImageView::new(&rgb, w, h).expect("view");
+            let mut scratch = vec![0u8; channels::scratch_len(w, h)];
+            let ch = channels::compute(view, &mut scratch).expect("channels");
+            // The padded frame `votes` sees: twice the channels' size.
+            let (pw, ph) = (2 * ch.width, 2 * ch.height);
+            let g = model.out();
+            let (vw, vh) = vote_size(pw, ph, g);
+            let (gw, gh) = grid_size(pw, ph);
+            let mut got = vec![0u16; vw * vh];
+            votes(&model, &ch, &[], 0, &mut got).expect("votes");
+            let mut want = vec![0u16; vw * vh];
+            let (trees, per_loc) = (model.trees(), model.trees_per_location());
+            for r in 0..gh {
+                for c in 0..gw {
+                    for t in 0..per_loc {
+                        let tree = (((r + c) % 2) * per_loc + t) % trees;
+                        let leaf = model.walk(tree, |f| value(&ch, f, r, c));
+                        for &p in model.bands(leaf, 0, 1) {
+                            let (i, j) = (usize::from(p) / g, usize::from(p) % g);
+                            let v = &mut want[(STRIDE * r + i) * vw + STRIDE * c + j];
+                            *v = v.saturating_add(1);
+                        }
+                    }
+                }
+            }
+            assert!(want.iter().any(|&v| v > 0), "case {case}: some votes");
+            assert_eq!(got, want, "case {case}: {w}x{h}, grid {gw}x{gh}");
+            tested += 1;
+        }
+        assert_eq!(tested, 6);
     }
 
     #[test]
