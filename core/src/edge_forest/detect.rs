@@ -32,7 +32,7 @@ use super::nms::{self, NmsConfig};
 use super::rows::{self, ROW_MASK};
 use super::{orient, pad};
 use crate::arena::{bytes_for, Arena};
-use crate::channels::{self, Channels};
+use crate::channels::{self, Channels, CHANNELS};
 use crate::{triangle, Error, ImageView};
 
 /// Largest frame side [`detect`] accepts (keeps every size computation far from overflow).
@@ -232,6 +232,10 @@ pub fn smooth_rgb(
     Ok(())
 }
 
+/// Trees walked at once per location ([`EdgeForestModel::walk_lanes`]; the trained forests
+/// evaluate 4 per location).
+const WALK_LANES: usize = 4;
+
 /// Most segments a leaf can have (labels are bytes).
 const MAX_SEGMENTS: usize = 256;
 
@@ -308,69 +312,113 @@ pub fn votes(
             usize::from(rb) * cw + usize::from(cb),
         )
     });
+    // The same offsets with the channel's plane offset added, for every pairwise feature, so
+    // that a pairwise split is one table load instead of a division, a remainder and a
+    // product (31 KB of stack; used when every offset fits in 32 bits, as for every frame
+    // `detect` accepts).
+    let tabled = CHANNELS
+        .checked_mul(cn)
+        .and_then(|n| n.checked_add(PATCH * cw + PATCH))
+        .is_some_and(|n| u32::try_from(n).is_ok());
+    let mut pair_taps = [(0u32, 0u32); PAIRS * CHANNELS];
+    if tabled {
+        for (g, t) in pair_taps.iter_mut().enumerate() {
+            let ((a, b), z) = (pair_at[g % PAIRS], (g / PAIRS) * cn);
+            *t = ((z + a) as u32, (z + b) as u32);
+        }
+    }
+    // A feature's value at the patch whose corner is channel offset `base` (any id is safe
+    // to pass: unknown ones read 0 or a value that is ignored).
+    let value = |base: usize, f: usize| {
+        if f < PIXEL_FEATURES {
+            let pixel = (f / (PATCH * PATCH)) * cn + (f % PATCH) * cw + (f / PATCH) % PATCH;
+            return at(ch.reg, base + pixel);
+        }
+        let g = f - PIXEL_FEATURES;
+        if tabled {
+            let (a, b) = pair_taps.get(g).copied().unwrap_or_default();
+            return at(ch.sim, base + a as usize) - at(ch.sim, base + b as usize);
+        }
+        let (a, b) = pair_at[g % PAIRS];
+        let z = base + (g / PAIRS) * cn;
+        at(ch.sim, z + a) - at(ch.sim, z + b)
+    };
+    // Locations of one parity of a row use the same trees: a group of [`WALK_LANES`] of
+    // them (columns c, c + 2, ...) walks each of its trees in lock-step, so that the walks
+    // share node records and read neighbouring channel values. The votes are counts (+0 or
+    // +1, saturating, so any order gives min(sum, 65535)), and a leaf's relabelling depends
+    // on its own location only, so the order of the leaves does not matter.
+    let groups = gw.div_ceil(2 * WALK_LANES);
     for r in 0..gh {
-        for c in 0..gw {
-            let base = r * cw + c;
-            let e0 = STRIDE * r * vw + STRIDE * c;
-            // The window's sample sums, shared by the location's two-segment leaves.
-            let mut total: Option<[u32; 3]> = None;
-            for t in 0..per_loc {
-                let tree = (((r + c) % 2) * per_loc + t) % trees;
-                let leaf = model.walk(tree, |f| {
-                    if f < PIXEL_FEATURES {
-                        let z = f / (PATCH * PATCH);
-                        let c = (f % (PATCH * PATCH)) / PATCH;
-                        return at(ch.reg, base + z * cn + (f % PATCH) * cw + c);
-                    }
-                    let g = f - PIXEL_FEATURES;
-                    let (a, b) = pair_at[g % PAIRS];
-                    let z = base + (g / PAIRS) * cn;
-                    at(ch.sim, z + a) - at(ch.sim, z + b)
-                });
-                if sharpen == 0 {
-                    for &p in model.bands(leaf, 0, 1) {
-                        if let Some(v) = votes.get_mut(e0 + tables.vote[usize::from(p)]) {
-                            *v = v.saturating_add(1);
+        for (parity, first) in [(r % 2, 0), ((r + 1) % 2, 1)] {
+            for k in 0..groups {
+                let c0 = first + 2 * WALK_LANES * k;
+                if c0 >= gw {
+                    continue;
+                }
+                let last = c0 + 2 * ((gw - 1 - c0) / 2);
+                let cols: [usize; WALK_LANES] = core::array::from_fn(|l| (c0 + 2 * l).min(last));
+                let valid = (gw - c0).div_ceil(2).min(WALK_LANES);
+                // The windows' sample sums, shared by each location's two-segment leaves.
+                let mut totals: [Option<[u32; 3]>; WALK_LANES] = [None; WALK_LANES];
+                for t in 0..per_loc {
+                    let tree = (parity * per_loc + t) % trees;
+                    let leaves = model.walk_lanes([tree; WALK_LANES], |l, f| {
+                        value(r * cw + cols.get(l).copied().unwrap_or(0), f)
+                    });
+                    for (lane, (&leaf, &c)) in leaves.iter().zip(&cols).enumerate().take(valid) {
+                        let Some(total) = totals.get_mut(lane) else {
+                            continue;
+                        };
+                        let (e0, window) = (
+                            STRIDE * r * vw + STRIDE * c,
+                            (STRIDE * r + margin) * pw + STRIDE * c + margin,
+                        );
+                        if sharpen == 0 {
+                            for &p in model.bands(leaf, 0, 1) {
+                                if let Some(v) = votes.get_mut(e0 + tables.vote[usize::from(p)]) {
+                                    *v = v.saturating_add(1);
+                                }
+                            }
+                            continue;
                         }
-                    }
-                    continue;
-                }
-                let segments = usize::from(model.segments(leaf));
-                if segments < 2 {
-                    continue;
-                }
-                let window = (STRIDE * r + margin) * pw + STRIDE * c + margin;
-                if segments == 2 {
-                    let planes = window_planes(colour, planes_n, window, g, pw);
-                    let total = *total.get_or_insert_with(|| window_sums(&planes, g, pw));
-                    let leaf_votes = Votes {
-                        map: &mut *votes,
-                        stride: vw,
-                        at: e0,
-                    };
-                    two_segments(
-                        model, leaf, &planes, total, sharpen, &tables, pw, leaf_votes,
-                    );
-                    continue;
-                }
-                sharpen_leaf(
-                    model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg, &mut stats,
-                    &tables,
-                );
-                for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
-                    let p = usize::from(p);
-                    let q = usize::from(tables.seg[p]);
-                    let at = |q: usize| seg[q & SEG_MASK];
-                    let l = at(q);
-                    // A neighbour outside the window never differs.
-                    let differs = |n: u8| n != l && n != OUTSIDE;
-                    if differs(at(q - 1))
-                        || differs(at(q + 1))
-                        || differs(at(q - gg))
-                        || differs(at(q + gg))
-                    {
-                        if let Some(v) = votes.get_mut(e0 + tables.vote[p]) {
-                            *v = v.saturating_add(1);
+                        let segments = usize::from(model.segments(leaf));
+                        if segments < 2 {
+                            continue;
+                        }
+                        if segments == 2 {
+                            let planes = window_planes(colour, planes_n, window, g, pw);
+                            let total = *total.get_or_insert_with(|| window_sums(&planes, g, pw));
+                            let leaf_votes = Votes {
+                                map: &mut *votes,
+                                stride: vw,
+                                at: e0,
+                            };
+                            two_segments(
+                                model, leaf, &planes, total, sharpen, &tables, pw, leaf_votes,
+                            );
+                            continue;
+                        }
+                        sharpen_leaf(
+                            model, leaf, segments, colour, pw, ph, window, sharpen, &mut seg,
+                            &mut stats, &tables,
+                        );
+                        for &p in model.bands(leaf, 0, usize::from(sharpen) + 1) {
+                            let p = usize::from(p);
+                            let q = usize::from(tables.seg[p]);
+                            let at = |q: usize| seg[q & SEG_MASK];
+                            let l = at(q);
+                            // A neighbour outside the window never differs.
+                            let differs = |n: u8| n != l && n != OUTSIDE;
+                            if differs(at(q - 1))
+                                || differs(at(q + 1))
+                                || differs(at(q - gg))
+                                || differs(at(q + gg))
+                            {
+                                if let Some(v) = votes.get_mut(e0 + tables.vote[p]) {
+                                    *v = v.saturating_add(1);
+                                }
+                            }
                         }
                     }
                 }
@@ -422,14 +470,18 @@ fn window_planes(colour: &[u16], n: usize, window: usize, g: usize, pw: usize) -
 /// Sums of the three planes over the window's samples (even rows and columns), Q8.8 (at most
 /// 64 samples of 16 bits, so a `u32` holds them).
 fn window_sums(planes: &[&[u16]; 3], g: usize, pw: usize) -> [u32; 3] {
-    planes.map(|plane| {
-        let mut sum = 0u32;
+    let mut sums = [0u32; 3];
+    for (sum, plane) in sums.iter_mut().zip(planes) {
         for i in (0..g).step_by(2) {
             let row = plane.get(i * pw..i * pw + g).unwrap_or(&[]);
-            sum += row.iter().step_by(2).map(|&v| u32::from(v)).sum::<u32>();
+            // A full-width row as an array (unrolled); other widths by the iterator.
+            *sum += match row.first_chunk::<MAX_OUT>() {
+                Some(r) => (0..MAX_OUT / 2).map(|k| u32::from(r[2 * k])).sum::<u32>(),
+                None => row.iter().step_by(2).map(|&v| u32::from(v)).sum::<u32>(),
+            };
         }
-        sum
-    })
+    }
+    sums
 }
 
 /// Bits of the even columns of a [`rows::BitRows`] row (bit j + 1 = column j).
@@ -469,22 +521,13 @@ fn two_segments(
         if m == 0 {
             continue;
         }
-        let at = |plane: &[u16]| -> [u16; MAX_OUT] {
-            let row = plane.get(i * pw..).unwrap_or(&[]);
-            row.first_chunk::<MAX_OUT>().copied().unwrap_or_else(|| {
-                let mut t = [0u16; MAX_OUT];
-                for (t, &v) in t.iter_mut().zip(row.iter().take(g)) {
-                    *t = v;
-                }
-                t
-            })
-        };
-        let (r0, r1, r2) = (at(planes[0]), at(planes[1]), at(planes[2]));
+        let [r0, r1, r2] = planes.map(|plane| plane.get(i * pw..i * pw + g).unwrap_or(&[]));
+        let at = |row: &[u16], j: usize| row.get(j).map_or(0, |&v| u32::from(v));
         while m != 0 {
-            let j = (m.trailing_zeros() as usize - 1) & (MAX_OUT - 1);
-            part[0] += u32::from(r0[j]);
-            part[1] += u32::from(r1[j]);
-            part[2] += u32::from(r2[j]);
+            let j = m.trailing_zeros() as usize - 1;
+            part[0] += at(r0, j);
+            part[1] += at(r1, j);
+            part[2] += at(r2, j);
             m &= m - 1;
         }
     }
@@ -1194,6 +1237,182 @@ mod tests {
         // Both vote paths ran: the ring bands cover, the random ones (with repeats) not.
         assert!(tested >= 40, "{tested} two-label segmentations");
         assert!((15..=30).contains(&covering), "{covering} covering leaves");
+    }
+
+    /// An `EDGF` section of random trees of uneven depth (g = 8, one-segment leaves, a
+    /// random band 0 of up to 12 pixels, possibly repeated): node records in breadth-first
+    /// order, children allocated as a pair at the end.
+    fn random_forest_section(trees: usize, seed: u32) -> Vec<u8> {
+        let mut s = seed;
+        let mut next = |n: u32| {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (s >> 8) % n
+        };
+        let (mut nodes, mut starts, mut leaves) = (Vec::new(), vec![0usize], 0u32);
+        for _ in 0..trees {
+            let root = nodes.len();
+            // (depth) per node still to decide, in allocation order.
+            let mut depth = vec![0u32];
+            nodes.push((0u32, 0i32, 0u32));
+            let mut i = 0;
+            while i < depth.len() {
+                let d = depth[i];
+                if d < 9 && (d < 2 || next(4) != 0) {
+                    let child = nodes.len();
+                    let f = next(FEATURES as u32);
+                    nodes[root + i] = (f, next(4000) as i32 - 2000, child as u32);
+                    nodes.push((0, 0, 0));
+                    nodes.push((0, 0, 0));
+                    depth.extend([d + 1, d + 1]);
+                } else {
+                    nodes[root + i] = (leaves, 0, 0);
+                    leaves += 1;
+                }
+                i += 1;
+            }
+            starts.push(nodes.len());
+        }
+        let g = 8;
+        let mut d = Vec::new();
+        let u16s = |d: &mut Vec<u8>, v: usize| d.extend_from_slice(&(v as u16).to_le_bytes());
+        let u32s = |d: &mut Vec<u8>, v: usize| d.extend_from_slice(&(v as u32).to_le_bytes());
+        u32s(&mut d, SECTION_VERSION as usize);
+        u32s(&mut d, CHANNEL_FORMAT as usize);
+        let channels = crate::channels::CHANNELS;
+        for v in [
+            IMAGE_PATCH,
+            g,
+            SHRINK,
+            STRIDE,
+            channels,
+            CELLS,
+            trees,
+            4.min(trees),
+        ] {
+            u16s(&mut d, v);
+        }
+        let bands: Vec<Vec<u8>> = (0..leaves)
+            .map(|_| (0..next(13)).map(|_| next((g * g) as u32) as u8).collect())
+            .collect();
+        let pool: usize = bands.iter().map(Vec::len).sum();
+        for v in [FEATURES, nodes.len(), leaves as usize, pool] {
+            u32s(&mut d, v);
+        }
+        u16s(&mut d, BANDS);
+        u16s(&mut d, 0);
+        u32s(&mut d, 0);
+        for &v in &starts {
+            u32s(&mut d, v);
+        }
+        for &(a, t, c) in &nodes {
+            u32s(&mut d, a as usize);
+            d.extend_from_slice(&t.to_le_bytes());
+            u32s(&mut d, c as usize);
+        }
+        let mut at = 0;
+        u32s(&mut d, 0);
+        for band in &bands {
+            at += band.len();
+            for _ in 0..BANDS {
+                u32s(&mut d, at);
+            }
+        }
+        d.extend(core::iter::repeat_n(1u8, leaves as usize));
+        d.extend(core::iter::repeat_n(0u8, leaves as usize * g * g));
+        for band in &bands {
+            d.extend_from_slice(band);
+        }
+        d
+    }
+
+    /// The lock-step walk reaches the leaf of the one-tree walk, for every lane, with lanes
+    /// of different depths, repeated trees, and feature values that depend on the lane.
+    #[test]
+    fn walk_lanes_reaches_the_leaves_of_walk() {
+        for seed in 0..6u32 {
+            let section = random_forest_section(7, seed);
+            let model = EdgeForestModel::parse(&section).expect("random forest parses");
+            let hash = |lane: usize, f: usize, k: u32| {
+                let x = (f as u32 ^ (lane as u32) << 20).wrapping_mul(0x9E37_79B9) ^ k;
+                (x.wrapping_mul(0x85EB_CA6B) >> 16) as i32 - 32768 / 16
+            };
+            let mut depths = std::collections::BTreeSet::new();
+            let mut reached = std::collections::BTreeSet::new();
+            for k in 0..40u32 {
+                let trees = [0, 1, 2, 3].map(|l| ((k as usize) * 3 + l * (1 + k as usize % 3)) % 7);
+                let got = model.walk_lanes(trees, |lane, f| hash(lane, f, k));
+                for (lane, &t) in trees.iter().enumerate() {
+                    let mut visits = 0;
+                    let want = model.walk(t, |f| {
+                        visits += 1;
+                        hash(lane, f, k)
+                    });
+                    depths.insert(visits);
+                    reached.insert(want);
+                    assert_eq!(got[lane], want, "seed {seed}, case {k}, lane {lane}");
+                }
+                let one = model.walk_lanes([trees[0]], |_, f| hash(0, f, k));
+                assert_eq!(one[0], got[0]);
+            }
+            assert!(depths.len() >= 4, "walks of varied depth: {depths:?}");
+            assert!(reached.len() >= 10, "{} distinct leaves", reached.len());
+        }
+    }
+
+    /// `votes` (walks in lock-step over same-tree groups, tabled pairwise offsets, leaves in
+    /// group order) against the plain order: every location, its trees one by one, each walk
+    /// reading features tap by tap ([`crate::edge_forest::features::value`]), band 0 voted
+    /// pixel by pixel (sharpen 0). Random forests, frames of random colours, tiny and odd
+    /// sizes (down to one grid location, grids narrower than a group).
+    #[test]
+    fn votes_match_walks_in_plain_order() {
+        use crate::edge_forest::features::value;
+        let mut tested = 0;
+        for (case, &(w, h)) in [(40, 36), (35, 47), (34, 34), (71, 40), (48, 35), (90, 53)]
+            .iter()
+            .enumerate()
+        {
+            let section = random_forest_section(3 + case % 4, 100 + case as u32);
+            let model = EdgeForestModel::parse(&section).expect("random forest parses");
+            let mut s = case as u32 * 7919 + 1;
+            let rgb: Vec<[u8; 3]> = (0..w * h)
+                .map(|i| {
+                    s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    let (x, y) = (i % w, i / w);
+                    let base = if (x / 7 + y / 5) % 3 == 0 { 30 } else { 160 };
+                    [base + (s >> 28) as u8, (s >> 20) as u8, (s >> 12) as u8 / 2]
+                })
+                .collect();
+            let view = ImageView::new(&rgb, w, h).expect("view");
+            let mut scratch = vec![0u8; channels::scratch_len(w, h)];
+            let ch = channels::compute(view, &mut scratch).expect("channels");
+            // The padded frame `votes` sees: twice the channels' size.
+            let (pw, ph) = (2 * ch.width, 2 * ch.height);
+            let g = model.out();
+            let (vw, vh) = vote_size(pw, ph, g);
+            let (gw, gh) = grid_size(pw, ph);
+            let mut got = vec![0u16; vw * vh];
+            votes(&model, &ch, &[], 0, &mut got).expect("votes");
+            let mut want = vec![0u16; vw * vh];
+            let (trees, per_loc) = (model.trees(), model.trees_per_location());
+            for r in 0..gh {
+                for c in 0..gw {
+                    for t in 0..per_loc {
+                        let tree = (((r + c) % 2) * per_loc + t) % trees;
+                        let leaf = model.walk(tree, |f| value(&ch, f, r, c));
+                        for &p in model.bands(leaf, 0, 1) {
+                            let (i, j) = (usize::from(p) / g, usize::from(p) % g);
+                            let v = &mut want[(STRIDE * r + i) * vw + STRIDE * c + j];
+                            *v = v.saturating_add(1);
+                        }
+                    }
+                }
+            }
+            assert!(want.iter().any(|&v| v > 0), "case {case}: some votes");
+            assert_eq!(got, want, "case {case}: {w}x{h}, grid {gw}x{gh}");
+            tested += 1;
+        }
+        assert_eq!(tested, 6);
     }
 
     #[test]
