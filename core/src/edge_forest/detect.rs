@@ -314,18 +314,20 @@ pub fn votes(
     });
     // The same offsets with the channel's plane offset added, for every pairwise feature, so
     // that a pairwise split is one table load instead of a division, a remainder and a
-    // product (31 KB of stack; used when every offset fits in 32 bits, as for every frame
-    // `detect` accepts).
-    let tabled = CHANNELS
+    // product (31 KB of stack). Every offset fits in 32 bits for the frames `detect` accepts
+    // (sides up to MAX_SIDE: 13 planes of at most (16384 + 32)^2 values); larger channel
+    // planes are refused rather than decoded another way.
+    let fits = CHANNELS
         .checked_mul(cn)
         .and_then(|n| n.checked_add(PATCH * cw + PATCH))
         .is_some_and(|n| u32::try_from(n).is_ok());
+    if !fits {
+        return Err(Error::ParameterOutOfRange);
+    }
     let mut pair_taps = [(0u32, 0u32); PAIRS * CHANNELS];
-    if tabled {
-        for (g, t) in pair_taps.iter_mut().enumerate() {
-            let ((a, b), z) = (pair_at[g % PAIRS], (g / PAIRS) * cn);
-            *t = ((z + a) as u32, (z + b) as u32);
-        }
+    for (g, t) in pair_taps.iter_mut().enumerate() {
+        let ((a, b), z) = (pair_at[g % PAIRS], (g / PAIRS) * cn);
+        *t = ((z + a) as u32, (z + b) as u32);
     }
     // A feature's value at the patch whose corner is channel offset `base` (any id is safe
     // to pass: unknown ones read 0 or a value that is ignored).
@@ -334,14 +336,11 @@ pub fn votes(
             let pixel = (f / (PATCH * PATCH)) * cn + (f % PATCH) * cw + (f / PATCH) % PATCH;
             return at(ch.reg, base + pixel);
         }
-        let g = f - PIXEL_FEATURES;
-        if tabled {
-            let (a, b) = pair_taps.get(g).copied().unwrap_or_default();
-            return at(ch.sim, base + a as usize) - at(ch.sim, base + b as usize);
-        }
-        let (a, b) = pair_at[g % PAIRS];
-        let z = base + (g / PAIRS) * cn;
-        at(ch.sim, z + a) - at(ch.sim, z + b)
+        let (a, b) = pair_taps
+            .get(f - PIXEL_FEATURES)
+            .copied()
+            .unwrap_or_default();
+        at(ch.sim, base + a as usize) - at(ch.sim, base + b as usize)
     };
     // Locations of one parity of a row use the same trees: a group of [`WALK_LANES`] of
     // them (columns c, c + 2, ...) walks each of its trees in lock-step, so that the walks
