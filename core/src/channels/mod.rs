@@ -67,14 +67,26 @@ impl Channels<'_> {
     }
 }
 
-/// Scratch bytes [`compute`] needs for a `width` x `height` frame (outputs included).
-pub const fn scratch_len(width: usize, height: usize) -> usize {
+/// Bytes of the two smoothed copies [`compute`] returns, for a `width` x `height` frame.
+pub const fn output_len(width: usize, height: usize) -> usize {
+    let n2 = (width / 2) * (height / 2);
+    2 * bytes_for::<u16>(CHANNELS * n2) // reg, sim
+}
+
+/// Bytes of the working planes [`compute_into`] needs besides its output; they are free again
+/// once it returns.
+pub const fn work_len(width: usize, height: usize) -> usize {
     let n = width * height;
     let n2 = (width / 2) * (height / 2);
     bytes_for::<u16>(3 * n) // LUV
         + 3 * bytes_for::<u16>(n) // magnitude, orientation, smoothed magnitude
         + bytes_for::<u32>(triangle::scratch_len(width, SIM_RADIUS))
-        + 3 * bytes_for::<u16>(CHANNELS * n2) // channels, reg, sim
+        + bytes_for::<u16>(CHANNELS * n2) // channels before smoothing
+}
+
+/// Scratch bytes [`compute`] needs for a `width` x `height` frame (outputs included).
+pub const fn scratch_len(width: usize, height: usize) -> usize {
+    output_len(width, height) + work_len(width, height)
 }
 
 /// Computes the channels of `rgb` (at least 2x2) in `scratch`; the result borrows it.
@@ -87,7 +99,6 @@ pub fn compute<'a>(
     if w2 == 0 || h2 == 0 {
         return Err(Error::EmptyImage);
     }
-    let (n, n2) = (w * h, w2 * h2);
     let needed = scratch_len(w, h);
     if scratch.len() < needed {
         return Err(Error::BufferTooSmall {
@@ -95,15 +106,33 @@ pub fn compute<'a>(
             got: scratch.len(),
         });
     }
-    let mut arena = Arena::new(scratch);
+    let (out, work) = scratch.split_at_mut(output_len(w, h));
+    compute_into(rgb, work, out)
+}
+
+/// [`compute`] with the working planes in `work` (at least [`work_len`] bytes, free again on
+/// return) and the result in `out` (at least [`output_len`] bytes), which it borrows.
+pub fn compute_into<'a>(
+    rgb: ImageView<'_, [u8; 3]>,
+    work: &mut [u8],
+    out: &'a mut [u8],
+) -> Result<Channels<'a>, Error> {
+    let (w, h) = (rgb.width(), rgb.height());
+    let (w2, h2) = resample::half_size(w, h);
+    if w2 == 0 || h2 == 0 {
+        return Err(Error::EmptyImage);
+    }
+    let (n, n2) = (w * h, w2 * h2);
+    let mut arena = Arena::new(work);
     let luv: &mut [u16] = arena.take(3 * n)?;
     let mag: &mut [u16] = arena.take(n)?;
     let ori: &mut [u16] = arena.take(n)?;
     let sm: &mut [u16] = arena.take(n)?;
     let tmp: &mut [u32] = arena.take(triangle::scratch_len(w, SIM_RADIUS))?;
     let chns: &mut [u16] = arena.take(CHANNELS * n2)?;
-    let reg: &mut [u16] = arena.take(CHANNELS * n2)?;
-    let sim: &mut [u16] = arena.take(CHANNELS * n2)?;
+    let mut outputs = Arena::new(out);
+    let reg: &mut [u16] = outputs.take(CHANNELS * n2)?;
+    let sim: &mut [u16] = outputs.take(CHANNELS * n2)?;
 
     // Colour: LUV at full resolution, channels 0-2 at half.
     {
@@ -232,6 +261,11 @@ mod tests {
         );
         assert!(matches!(
             compute(ImageView::new(&px, 2, 2).unwrap(), &mut scratch).unwrap_err(),
+            Error::BufferTooSmall { .. }
+        ));
+        let mut out = [0u8; 64];
+        assert!(matches!(
+            compute_into(ImageView::new(&px, 2, 2).unwrap(), &mut scratch, &mut out).unwrap_err(),
             Error::BufferTooSmall { .. }
         ));
     }

@@ -100,17 +100,19 @@ pub const fn scaled_size(width: usize, height: usize, num: usize, den: usize) ->
 const fn single_len(config: &EdgeConfig, width: usize, height: usize) -> usize {
     let (pw, ph) = pad::padded_size(width, height);
     let (vw, vh) = vote_size(pw, ph, MAX_OUT);
+    // Sharpening colours and their conversion plane.
     let colour = if config.sharpen > 0 {
-        bytes_for::<u16>(3 * pw * ph)
+        bytes_for::<u16>(3 * pw * ph) + bytes_for::<u16>(pw * ph)
     } else {
         0
     };
+    // The votes' buffers take the channels' working planes once the channels are done.
+    let after = colour + bytes_for::<u16>(vw * vh) + bytes_for::<u16>(width * height);
+    let work = channels::work_len(pw, ph);
     bytes_for::<[u8; 3]>(pw * ph)
-        + channels::scratch_len(pw, ph)
-        + colour
+        + channels::output_len(pw, ph)
+        + if after > work { after } else { work }
         + bytes_for::<u32>(triangle::scratch_len(pw, 1))
-        + bytes_for::<u16>(vw * vh)
-        + bytes_for::<u16>(width * height)
 }
 
 /// True when a frame is too large for this build: a side above [`MAX_SIDE`], or scratch sizes
@@ -131,10 +133,15 @@ pub const fn detect_scratch_len(config: &EdgeConfig, width: usize, height: usize
         return usize::MAX;
     }
     let n = width * height;
-    let thin = if config.thin {
-        bytes_for::<u16>(2 * n) + orient::scratch_len(width, height)
+    // Thinning keeps the unthinned map, and runs in the memory of the edge map's stage
+    // once that is done: orientation plane and its scratch.
+    let (kept, thin) = if config.thin {
+        (
+            bytes_for::<u16>(n),
+            bytes_for::<u16>(n) + orient::scratch_len(width, height),
+        )
     } else {
-        0
+        (0, 0)
     };
     let scales = if config.multiscale {
         let mut most = 0;
@@ -153,7 +160,8 @@ pub const fn detect_scratch_len(config: &EdgeConfig, width: usize, height: usize
     } else {
         single_len(config, width, height)
     };
-    thin + scales + bytes_for::<u16>(n)
+    let stage = if thin > scales { thin } else { scales };
+    kept + stage
 }
 
 /// Cell (row, column) pairs of the pairwise features, in feature order, built at compile
@@ -859,24 +867,26 @@ pub fn detect_single(
     let (vw, vh) = vote_size(pw, ph, model.out());
     let mut arena = Arena::new(scratch);
     let padded: &mut [[u8; 3]] = arena.take(pw * ph)?;
-    let chn_bytes: &mut [u8] = arena.take(channels::scratch_len(pw, ph))?;
+    let chn_out: &mut [u8] = arena.take(channels::output_len(pw, ph))?;
+    let tmp: &mut [u32] = arena.take(triangle::scratch_len(pw, 1))?;
+    let work = arena.rest();
+
+    pad::pad(rgb, padded)?;
+    let padded = ImageView::new(&*padded, pw, ph)?;
+    let ch = channels::compute_into(padded, &mut *work, chn_out)?;
+    // The channels' working planes are free again: the votes' buffers live there.
+    let mut arena = Arena::new(work);
     let colour: &mut [u16] = if config.sharpen > 0 {
         arena.take(3 * pw * ph)?
     } else {
         &mut []
     };
-    let tmp: &mut [u32] = arena.take(triangle::scratch_len(pw, 1))?;
     let vote_map: &mut [u16] = arena.take(vw * vh)?;
     let norm: &mut [u16] = arena.take(w * h)?;
-
-    pad::pad(rgb, padded)?;
-    let padded = ImageView::new(&*padded, pw, ph)?;
     if config.sharpen > 0 {
-        // The channels' scratch is free until the channels: the conversion's plane lives there.
-        let plane: &mut [u16] = Arena::new(&mut *chn_bytes).take(pw * ph)?;
+        let plane: &mut [u16] = arena.take(pw * ph)?;
         smooth_rgb(padded, tmp, plane, colour)?;
     }
-    let ch = channels::compute(padded, chn_bytes)?;
     votes(model, &ch, colour, config.sharpen, vote_map)?;
     normalise(
         model,
@@ -1018,7 +1028,10 @@ pub fn detect(
         return edge_map(model, config, rgb, &mut arena, &mut out[..n]);
     }
     let edges: &mut [u16] = arena.take(n)?;
-    edge_map(model, config, rgb, &mut arena, edges)?;
+    let stage = arena.rest();
+    edge_map(model, config, rgb, &mut Arena::new(&mut *stage), edges)?;
+    // The edge map's buffers are done with: thinning reuses their memory.
+    let mut arena = Arena::new(stage);
     let o: &mut [u16] = arena.take(n)?;
     let os = arena.take::<u8>(orient::scratch_len(w, h))?;
     let ev = ImageView::new(&*edges, w, h)?;
