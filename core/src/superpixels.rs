@@ -256,8 +256,13 @@ pub fn scratch_len(config: &SuperpixelConfig, width: usize, height: usize) -> us
         + bytes_for::<[u16; 3]>(hn)
         + bytes_for::<u16>(hn)
         + bytes_for::<Region>(nx * ny)
-        + bytes_for::<u32>(n)
-        + bytes_for::<u8>(n)
+        + (bytes_for::<u32>(n) + bytes_for::<u8>(n))
+            .max(bytes_for::<u64>(mark_words(width, height)))
+}
+
+/// Words of the boundary marks of a `w` x `h` level (one bit per pixel, rows word-aligned).
+const fn mark_words(w: usize, h: usize) -> usize {
+    w.div_ceil(64) * h
 }
 
 /// Segments `rgb` into sticky superpixels guided by `edges`.
@@ -308,8 +313,9 @@ pub fn segment(
     let hrgb: &mut [[u16; 3]] = arena.take(hn)?;
     let hedge: &mut [u16] = arena.take(hn)?;
     let regions: &mut [Region] = arena.take(nx * ny)?;
-    let queue: &mut [u32] = arena.take(n)?;
-    let seen: &mut [u8] = arena.take(n)?;
+    // The sweeps' boundary marks, then the relabelling's queue and visit marks.
+    let work = arena.rest();
+    let marks: &mut [u64] = Arena::new(&mut *work).take(mark_words(w, h))?;
 
     downsample(rgb, edges, hw, hh, hrgb, hedge)?;
     for y in 0..hh {
@@ -322,7 +328,15 @@ pub fn segment(
     let hrgb_v = ImageView::new(&*hrgb, hw, hh)?;
     let hedge_v = ImageView::new(&*hedge, hw, hh)?;
     init_regions(regions, hlab, hrgb_v, hw, hh, &hw_)?;
-    sweeps(regions, hlab, hrgb_v, hedge_v, &hw_, config.sweeps_half)?;
+    sweeps::<_, true>(
+        regions,
+        hlab,
+        hrgb_v,
+        hedge_v,
+        &hw_,
+        config.sweeps_half,
+        marks,
+    )?;
 
     for y in 0..h {
         let src = &hlab[(y / 2) * hw..(y / 2 + 1) * hw];
@@ -332,7 +346,10 @@ pub fn segment(
     }
     let fw = Weights::full(config);
     init_regions(regions, labels, rgb, w, h, &fw)?;
-    sweeps(regions, labels, rgb, edges, &fw, config.sweeps_full)?;
+    sweeps::<_, true>(regions, labels, rgb, edges, &fw, config.sweeps_full, marks)?;
+    let mut arena = Arena::new(work);
+    let queue: &mut [u32] = arena.take(n)?;
+    let seen: &mut [u8] = arena.take(n)?;
     Ok(relabel(
         labels,
         w,
@@ -412,19 +429,74 @@ fn init_regions<C: Colour>(
     Ok(())
 }
 
-/// Up to `max` sticky sweeps; returns the moves of the last sweep.
-/// Pixels the sweep tests at once for a quick skip of region interiors.
-const SKIP_RUN: usize = 16;
+/// True when pixel `i` = (x, y) of a `w` x `h` label map has an in-image 4-neighbour with
+/// another label (a pixel a sweep must evaluate; every other pixel keeps its label).
+fn on_boundary(lab: &[u16], w: usize, h: usize, x: usize, y: usize) -> bool {
+    let i = y * w + x;
+    let s = lab.get(i).copied();
+    let differs = |j: usize| lab.get(j).copied() != s;
+    (y > 0 && differs(i - w))
+        || (x > 0 && differs(i - 1))
+        || (x + 1 < w && differs(i + 1))
+        || (y + 1 < h && differs(i + w))
+}
 
-fn sweeps<C: Colour>(
+/// Sets or clears the boundary mark of (x, y) in `marks` (`words` per row).
+fn set_mark(marks: &mut [u64], words: usize, x: usize, y: usize, on: bool) {
+    if let Some(m) = marks.get_mut(y * words + x / 64) {
+        let bit = 1u64 << (x % 64);
+        if on {
+            *m |= bit;
+        } else {
+            *m &= !bit;
+        }
+    }
+}
+
+/// The first marked column at or right of `x` in row `y`, if any.
+fn next_mark(marks: &[u64], words: usize, x: usize, y: usize) -> Option<usize> {
+    let row = marks.get(y * words..(y + 1) * words)?;
+    let mut k = x / 64;
+    let mut m = row.get(k)? & (u64::MAX << (x % 64));
+    loop {
+        if m != 0 {
+            return Some(k * 64 + m.trailing_zeros() as usize);
+        }
+        k += 1;
+        m = *row.get(k)?;
+    }
+}
+
+/// Up to `max` sticky sweeps; returns the moves of the last sweep. `marks` (at least
+/// [`mark_words`] words) holds which pixels lie on a region boundary, kept exact as pixels
+/// move, so a sweep visits only those: every other pixel would keep its label. With `MARKED`
+/// false every pixel is visited (the plain sweep the tests compare against).
+fn sweeps<C: Colour, const MARKED: bool>(
     regions: &mut [Region],
     lab: &mut [u16],
     rgb: ImageView<'_, C>,
     edges: ImageView<'_, u16>,
     weights: &Weights,
     max: u8,
+    marks: &mut [u64],
 ) -> Result<usize, Error> {
     let (w, h) = (rgb.width(), rgb.height());
+    let words = w.div_ceil(64);
+    let got = marks.len();
+    let marks = marks
+        .get_mut(..mark_words(w, h))
+        .ok_or(Error::BufferTooSmall {
+            needed: mark_words(w, h),
+            got,
+        })?;
+    marks.fill(0);
+    for y in 0..h {
+        for x in 0..w {
+            if on_boundary(lab, w, h, x, y) {
+                set_mark(marks, words, x, y, true);
+            }
+        }
+    }
     let mut moved = 0;
     for _ in 0..max {
         moved = 0;
@@ -434,33 +506,25 @@ fn sweeps<C: Colour>(
             };
             let eup = if y > 0 { edges.row(y - 1) } else { None };
             let edn = edges.row(y + 1);
-            let inner_row = y > 0 && y + 1 < h;
-            let mut next = 0;
-            for x in 0..w {
-                if x < next {
-                    continue;
+            let mut from = 0;
+            loop {
+                let next = if MARKED {
+                    next_mark(marks, words, from, y)
+                } else {
+                    Some(from).filter(|&x| x < w)
+                };
+                let Some(x) = next else {
+                    break;
+                };
+                from = x + 1;
+                if x >= w {
+                    break;
                 }
                 let i = y * w + x;
-                // A run of SKIP_RUN pixels whose row (with one pixel either side) and rows
-                // above and below hold one label: each of them is skipped below, and as none
-                // moves, none of their neighbourhoods changes before its turn.
-                if inner_row && x > 0 && x + SKIP_RUN < w {
-                    let s = lab[i];
-                    let same = |a: usize, b: usize| {
-                        lab.get(a..b).is_some_and(|r| r.iter().all(|&v| v == s))
-                    };
-                    if same(i - 1, i + SKIP_RUN + 1)
-                        && same(i - w, i - w + SKIP_RUN)
-                        && same(i + w, i + w + SKIP_RUN)
-                    {
-                        next = x + SKIP_RUN;
-                        continue;
-                    }
-                }
                 let s = lab[i];
                 // Neighbours up, left, right, down: label (this pixel's own outside the
-                // image), edge value and whether it exists. Labels first: most pixels are
-                // interior and need nothing else.
+                // image), edge value and whether it exists. A marked pixel has a neighbour of
+                // another label; the test below is the same condition, kept as a guard.
                 let nv = [eup.is_some(), x > 0, x + 1 < w, edn.is_some()];
                 let nl = [
                     if nv[0] { lab[i - w] } else { s },
@@ -525,6 +589,23 @@ fn sweeps<C: Colour>(
                     }
                     lab[i] = best;
                     moved += 1;
+                    // The move can change the marks of this pixel and its 4-neighbours.
+                    let mut remark = |x: usize, y: usize| {
+                        set_mark(marks, words, x, y, on_boundary(lab, w, h, x, y));
+                    };
+                    remark(x, y);
+                    if y > 0 {
+                        remark(x, y - 1);
+                    }
+                    if x > 0 {
+                        remark(x - 1, y);
+                    }
+                    if x + 1 < w {
+                        remark(x + 1, y);
+                    }
+                    if y + 1 < h {
+                        remark(x, y + 1);
+                    }
                 }
             }
         }
@@ -628,6 +709,72 @@ mod tests {
         )
         .unwrap();
         (n, labels)
+    }
+
+    /// The marked sweeps visit only boundary pixels; they must give the labels, region sums
+    /// and move count of sweeps that visit every pixel, on random pictures and edges of odd
+    /// sizes (rows of 1 to 130 pixels, so marks span word borders), from grid starts.
+    #[test]
+    fn marked_sweeps_match_plain_sweeps() {
+        let mut seed = 0x2545_f491_u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        let config = SuperpixelConfig {
+            k: 40,
+            ..SuperpixelConfig::default()
+        };
+        let weights = Weights::full(&config);
+        for (w, h) in [
+            (1, 1),
+            (1, 9),
+            (7, 1),
+            (13, 11),
+            (64, 5),
+            (65, 17),
+            (130, 23),
+        ] {
+            for case in 0..4 {
+                let blocks = 1 + case * 3;
+                let rgb: Vec<[u8; 3]> = (0..w * h)
+                    .map(|i| {
+                        let b = ((i % w) * blocks / w + (i / w) * blocks / h) as u32;
+                        let v = (b * 53 + (next() >> 28)) as u8;
+                        [v, v / 2 + (next() >> 29) as u8, 255 - v]
+                    })
+                    .collect();
+                let edges: Vec<u16> = (0..w * h).map(|_| (next() >> 16) as u16).collect();
+                let (nx, ny) = grid_dims(config.k, w, h);
+                let start: Vec<u16> = (0..w * h)
+                    .map(|i| ((i / w) * ny / h * nx + (i % w) * nx / w) as u16)
+                    .collect();
+                let rv = ImageView::new(&rgb, w, h).unwrap();
+                let ev = ImageView::new(&edges, w, h).unwrap();
+                let mut runs = Vec::new();
+                for marked in [false, true] {
+                    let mut lab = start.clone();
+                    let mut regions = vec![Region::default(); nx * ny];
+                    let mut marks = vec![0u64; mark_words(w, h)];
+                    init_regions(&mut regions, &lab, rv, w, h, &weights).unwrap();
+                    let moved = if marked {
+                        sweeps::<_, true>(&mut regions, &mut lab, rv, ev, &weights, 6, &mut marks)
+                    } else {
+                        sweeps::<_, false>(&mut regions, &mut lab, rv, ev, &weights, 6, &mut marks)
+                    }
+                    .unwrap();
+                    let sums: Vec<_> = regions.iter().map(|r| (r.sx, r.sy, r.sc, r.n)).collect();
+                    runs.push((lab, sums, moved));
+                }
+                assert!(runs[0] == runs[1], "{w}x{h} case {case}");
+                assert!(
+                    runs[0].0 != start || w * h == 1,
+                    "{w}x{h} case {case}: nothing moved"
+                );
+            }
+        }
     }
 
     #[test]
