@@ -228,8 +228,9 @@ pub enum Stage<'s> {
         /// The image.
         rgb: ImageView<'s, [u8; 3]>,
     },
-    /// R_1's own edge map (its working image at the frame's scale), **Q0.16**, computed
-    /// once when other layers are at the frame's scale too: their edge maps are cut from it.
+    /// The edge map of the [`shared_layer`] (the nearest layer at the frame's scale, R_1 when
+    /// every layer is), **Q0.16**, computed once: the edge maps of the other layers at the
+    /// frame's scale are cut from it.
     SharedEdges {
         /// The map.
         edges: ImageView<'s, u16>,
@@ -360,11 +361,9 @@ pub const SCRATCH_PARTS: usize = 27;
 pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart; SCRATCH_PARTS] {
     let c = &models.config;
     let base = c.layers().first().map_or(0, fusion::scratch_elems);
-    let shared = if shares_edges(c) {
-        bytes_for::<u16>(base)
-    } else {
-        0
-    };
+    let shared = shared_layer(c)
+        .and_then(|k| c.layers().get(k))
+        .map_or(0, |l| bytes_for::<u16>(fusion::scratch_elems(l)));
     let n = largest_layer(c);
     let e = cfg.max_atomic_edges;
     let frame = c.width * c.height;
@@ -401,7 +400,7 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
         stage: true,
     };
     [
-        held("R_1 shared edges", shared),
+        held("shared edges (nearest layer at the frame's scale)", shared),
         held("fusion sum over R_1", bytes_for::<u16>(base)),
         held("frame occlusion map", bytes_for::<u16>(frame)),
         held("pooled proposals", bytes_for::<Proposal>(cfg.max_proposals)),
@@ -446,13 +445,17 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
     ]
 }
 
-/// True when R_1's edges are computed once and cut for the other layers: R_1 at the frame's
-/// scale and at least one more layer at that scale.
-fn shares_edges(c: &PipelineConfig) -> bool {
-    match c.layers().split_first() {
-        Some((near, rest)) => near.shift == 0 && rest.iter().any(|l| l.shift == 0),
-        None => false,
-    }
+/// The layer whose edges are computed once and cut for the other layers at the frame's
+/// scale: the nearest layer at that scale (its rectangle holds every farther layer's), when
+/// at least one more layer is at that scale. With every layer at the frame's scale it is R_1.
+pub fn shared_layer(c: &PipelineConfig) -> Option<usize> {
+    let layers = c.layers();
+    let first = layers.iter().position(|l| l.shift == 0)?;
+    layers
+        .iter()
+        .skip(first + 1)
+        .any(|l| l.shift == 0)
+        .then_some(first)
 }
 
 /// Scratch bytes [`detect`] needs for the bundle's frame size.
@@ -478,9 +481,10 @@ struct Run<'m, 'a> {
     base: Rect,
     /// Fusion sum over R_1, Q2.14.
     acc: &'a mut [u16],
-    /// R_1's own edges (Q0.16, `base.w · base.h`) when R_1 is at the frame's scale: the
-    /// edges of every other layer at that scale are cut from it.
+    /// The edges of the [`shared_layer`] (Q0.16, over its rectangle `shared_rect`): the edges
+    /// of every other layer at the frame's scale are cut from it.
     shared: Option<&'a mut [u16]>,
+    shared_rect: Rect,
     /// Frame occlusion map, Q0.16 (maximum over layers).
     frame_occ: &'a mut [u16],
     /// Pooled proposals B^f and how many are in use.
@@ -549,7 +553,7 @@ impl Run<'_, '_> {
             // At the frame's scale a layer's edges are those of R_1 inside its rectangle
             // (up to the forest's border context): cut, not recomputed.
             Some(shared) if layer.shift == 0 => {
-                fusion::cut(shared, self.base, layer.rect, &mut self.own[..n])?
+                fusion::cut(shared, self.shared_rect, layer.rect, &mut self.own[..n])?
             }
             _ => edges::detect(
                 &self.models.edges,
@@ -942,16 +946,17 @@ pub fn detect(
     let mut arena = Arena::new(scratch);
     let n = largest_layer(c);
     let e = cfg.max_atomic_edges;
+    let sharing = shared_layer(c).and_then(|k| layers.get(k)).copied();
     let mut run = Run {
         models,
         cfg,
         base,
         acc: arena.take(base.w as usize * base.h as usize)?,
-        shared: if shares_edges(c) {
-            Some(arena.take(base.w as usize * base.h as usize)?)
-        } else {
-            None
+        shared: match sharing {
+            Some(l) => Some(arena.take(l.rect.w as usize * l.rect.h as usize)?),
+            None => None,
         },
+        shared_rect: sharing.map_or(Rect::default(), |l| l.rect),
         frame_occ: arena.take(w * h)?,
         pool: arena.take(cfg.max_proposals)?,
         pooled: 0,
@@ -973,8 +978,8 @@ pub fn detect(
     run.stage = arena.take(stage_len(&scratch_parts(models, cfg)))?;
 
     let search = proposals.is_none();
-    if let (Some(shared), Some(near)) = (run.shared.as_deref_mut(), layers.first()) {
-        let (bw, bh) = (base.w as usize, base.h as usize);
+    if let (Some(shared), Some(near)) = (run.shared.as_deref_mut(), sharing.as_ref()) {
+        let (bw, bh) = (near.rect.w as usize, near.rect.h as usize);
         working_image(rgb, near, run.rgb)?;
         let img = ImageView::new(&run.rgb[..bw * bh], bw, bh)?;
         edges::detect(&models.edges, &cfg.edges, img, run.stage, shared)?;

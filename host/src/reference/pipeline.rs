@@ -412,8 +412,10 @@ struct Run<'m> {
     pool: Vec<Proposal>,
     overflow: usize,
     layers: Vec<Option<FloatLayer>>,
-    /// R_1's edges when the layers at the frame's scale share them (as the core's).
+    /// The shared layer's edges when the layers at the frame's scale share them (as the
+    /// core's, [`tod_core::detector::shared_layer`]), and its rectangle.
     shared: Option<Plane>,
+    shared_rect: Rect,
 }
 
 impl Run<'_> {
@@ -442,9 +444,10 @@ impl Run<'_> {
         let (ww, wh) = layer.working_size();
         let img = working_image(rgb, c.width, &layer);
         let own = match &self.shared {
-            // As the core: a layer at the frame's scale cuts its edges from R_1's.
+            // As the core: a layer at the frame's scale cuts its edges from the shared
+            // layer's.
             Some(shared) if layer.shift == 0 => {
-                let base = c.layers()[0].rect;
+                let base = self.shared_rect;
                 let (ox, oy) = (
                     (layer.rect.x - base.x) as usize,
                     (layer.rect.y - base.y) as usize,
@@ -621,14 +624,13 @@ pub fn detect_float_with(
         overflow: 0,
         layers: vec![None; layers.len()],
         shared: None,
+        shared_rect: Rect::default(),
     };
-    let at_frame_scale = |l: &LayerFrame| l.shift == 0;
-    if let Some((near, rest)) = layers.split_first() {
-        if at_frame_scale(near) && rest.iter().any(at_frame_scale) {
-            let (ww, wh) = near.working_size();
-            let img = working_image(&px, w, near);
-            run.shared = Some(run.edges_of(&img, ww, wh));
-        }
+    if let Some(near) = tod_core::detector::shared_layer(c).and_then(|k| layers.get(k)) {
+        let (ww, wh) = near.working_size();
+        let img = working_image(&px, w, near);
+        run.shared = Some(run.edges_of(&img, ww, wh));
+        run.shared_rect = near.rect;
     }
     for k in (0..layers.len()).rev() {
         run.layer_edges(&px, k)?;
