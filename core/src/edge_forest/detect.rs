@@ -938,22 +938,40 @@ pub fn resize(src: ImageView<'_, u16>, dw: usize, dh: usize, dst: &mut [u16]) ->
     }
     let (sw, sh) = (src.width(), src.height());
     // The same arithmetic as `bilinear`, with the column positions tabled per chunk of
-    // columns and the row position computed once per row (no divisions per pixel).
+    // columns and the row position computed once per row (no divisions per pixel). When a
+    // chunk's source columns fit [`BLEND`], the two source rows are blended first:
+    // a(1 − fx)(1 − fy) + b·fx(1 − fy) + c(1 − fx)fy + d·fx·fy
+    //   = (1 − fx)(a(1 − fy) + c·fy) + fx(b(1 − fy) + d·fy),
+    // the same integer, with each blended value below 2^32 (weights sum to 2^16).
     const CHUNK: usize = 256;
+    const BLEND: usize = 512;
     let mut cols = [(0usize, 0usize, 0u64); CHUNK];
+    let mut blend = [0u32; BLEND];
     for c0 in (0..dw).step_by(CHUNK) {
         let n = CHUNK.min(dw - c0);
         for (i, c) in cols.iter_mut().take(n).enumerate() {
             *c = source_pos(c0 + i, sw, dw);
         }
+        let lo = cols[0].0;
+        let span = cols[n - 1].1 + 1 - lo;
         for y in 0..dh {
             let (y0, y1, fy) = source_pos(y, sh, dh);
             let (r0, r1) = (src.row(y0), src.row(y1));
             let row = &mut dst[y * dw + c0..y * dw + c0 + n];
+            let at =
+                |r: Option<&[u16]>, x: usize| r.and_then(|r| r.get(x)).map_or(0, |&v| u64::from(v));
+            if span <= BLEND {
+                for (k, t) in blend.iter_mut().take(span).enumerate() {
+                    *t = (at(r0, lo + k) * (65536 - fy) + at(r1, lo + k) * fy) as u32;
+                }
+                let bl = |x: usize| blend.get(x - lo).map_or(0, |&t| u64::from(t));
+                for (d, &(x0, x1, fx)) in row.iter_mut().zip(&cols[..n]) {
+                    let v = bl(x0) * (65536 - fx) + bl(x1) * fx;
+                    *d = ((v + (1 << 31)) >> 32) as u16;
+                }
+                continue;
+            }
             for (d, &(x0, x1, fx)) in row.iter_mut().zip(&cols[..n]) {
-                let at = |r: Option<&[u16]>, x: usize| {
-                    r.and_then(|r| r.get(x)).map_or(0, |&v| u64::from(v))
-                };
                 let v = at(r0, x0) * (65536 - fx) * (65536 - fy)
                     + at(r0, x1) * fx * (65536 - fy)
                     + at(r1, x0) * (65536 - fx) * fy
@@ -1339,6 +1357,47 @@ mod tests {
 
     /// The lock-step walk reaches the leaf of the one-tree walk, for every lane, with lanes
     /// of different depths, repeated trees, and feature values that depend on the lane.
+    /// `resize` (row-blended when a chunk's source columns fit, four-term otherwise) gives
+    /// `bilinear`'s value at every pixel, up and down, with extreme values.
+    #[test]
+    fn resize_matches_bilinear() {
+        let mut seed = 0x9e37_79b9_u32;
+        for (sw, sh, dw, dh) in [
+            (1, 1, 5, 3),
+            (256, 128, 2048, 1024),
+            (7, 5, 3, 2),
+            (3000, 4, 300, 9),
+            (1200, 3, 700, 5),
+            (33, 17, 1031, 40),
+        ] {
+            let src: Vec<u16> = (0..sw * sh)
+                .map(|i| {
+                    seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    match i % 5 {
+                        0 => u16::MAX,
+                        1 => 0,
+                        _ => (seed >> 16) as u16,
+                    }
+                })
+                .collect();
+            let view = ImageView::new(&src, sw, sh).unwrap();
+            let mut out = vec![0u16; dw * dh];
+            resize(view, dw, dh, &mut out).unwrap();
+            for y in 0..dh {
+                for x in 0..dw {
+                    let want = bilinear(sw, sh, dw, dh, x, y, |xx, yy| {
+                        view.get(xx, yy).map_or(0, u64::from)
+                    });
+                    assert_eq!(
+                        u64::from(out[y * dw + x]),
+                        want,
+                        "{sw}x{sh} -> {dw}x{dh} at ({x}, {y})"
+                    );
+                }
+            }
+        }
+    }
+
     #[test]
     fn walk_lanes_reaches_the_leaves_of_walk() {
         for seed in 0..6u32 {
