@@ -7,6 +7,8 @@
 #   models:    Ours@1..Ours@4 (tod train --layers K --ucm: the release blend with the
 #              ultrametric contour map, as the shipped bundle), the baseline (one layer, plain fused
 #              edges, no superpixels or occlusion classifier, same Edge Boxes and regressor),
+#              and the variants (farthest layer upscaled, release fusion, no UCM, nearest layer
+#              at half scale),
 #              all with the edge forest of $EDGES
 #   runs:      tod detect (fixed point) on the test split, Ours@4 also with --float, the
 #              real road frame, tod eval, tod results-table, tod bench
@@ -73,11 +75,13 @@ train baseline --layers 1 --plain-edges
 train ours4-up --layers 4 --shifts 0,0,0,1 --ucm
 train ours4-release --layers 4 --fusion release --ucm
 train ours4-noucm --layers 4
+train ours4-half --layers 4 --shifts -1,0,0,0 --ucm
 for k in 1 2 3 4; do evaluate "ours$k" "ours$k"; done
 evaluate baseline baseline
 evaluate ours4-up ours4-up
 evaluate ours4-release ours4-release
 evaluate ours4-noucm ours4-noucm
+evaluate ours4-half ours4-half
 evaluate ours4-float ours4 --float
 evaluate ours4-proposals ours4 --boxes proposals
 evaluate baseline-proposals baseline --boxes proposals
@@ -85,6 +89,7 @@ if [ -f "$REAL" ] && { [ $REUSE = 0 ] || [ ! -d "$OUT/real" ]; }; then
   $tod detect --model "$OUT/ours4.todm" --input "$REAL" --out "$OUT/real" --resize --force
 fi
 RAYON_NUM_THREADS=1 $tod bench --model "$OUT/ours4.todm" --runs 2 | tee "$OUT/bench.txt"
+RAYON_NUM_THREADS=1 $tod bench --model "$OUT/ours4-half.todm" --runs 2 | tee "$OUT/bench-half.txt"
 
 runs=()
 for k in 1 2 3 4; do runs+=(--run "Ours@$k=$OUT/eval-ours$k"); done
@@ -98,6 +103,7 @@ $tod results-table --run "Ours@4=$OUT/eval-ours4" \
   --run "Ours@4, farthest layer upscaled x2 (--shifts 0,0,0,1)=$OUT/eval-ours4-up" \
   --run "Ours@4, release fusion (--fusion release)=$OUT/eval-ours4-release" \
   --run "Ours@4, U from the boundary's fused strength (no --ucm)=$OUT/eval-ours4-noucm" \
+  --run "Ours@4, nearest layer at half scale (--shifts -1,0,0,0)=$OUT/eval-ours4-half" \
   --out "$OUT/variant-tables.md" --force
 
 cp "$OUT/eval-ours4/roc.png" docs/results-roc-ours4.png
@@ -128,7 +134,7 @@ fi
   echo
   cat "$OUT/tables.md"
   echo
-  echo "## Variants of Ours@4: the farthest layer upscaled x2, the release's fusion, no UCM"
+  echo "## Variants of Ours@4: the farthest layer upscaled x2, the release's fusion, no UCM, R_1 at half scale"
   echo
   cat "$OUT/variant-tables.md"
   echo
@@ -152,10 +158,17 @@ fi
   cat "$OUT/bench.txt"
   echo '```'
   echo
+  echo "The variant with the nearest layer at half scale (\`--shifts -1,0,0,0\`), same frame:"
+  echo
+  echo '```'
+  grep -E "^(shared|L1 |frame |scratch|held|stage region)" "$OUT/bench-half.txt"
+  echo '```'
+  echo
   echo "## Training layers and times"
   echo
   echo '```'
   for k in 1 2 3 4; do echo "Ours@$k:"; grep -E "layer|trained|classifier" "$OUT/ours$k.train.txt"; done
+  echo "Ours@4, nearest layer at half scale:"; grep -E "layer|trained|classifier" "$OUT/ours4-half.train.txt"
   cat "$OUT/times.txt"
   echo '```'
   echo

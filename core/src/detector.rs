@@ -400,7 +400,7 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
         stage: true,
     };
     [
-        held("shared edges (nearest layer at the frame's scale)", shared),
+        held("shared edges (frame-scale layers)", shared),
         held("fusion sum over R_1", bytes_for::<u16>(base)),
         held("frame occlusion map", bytes_for::<u16>(frame)),
         held("pooled proposals", bytes_for::<Proposal>(cfg.max_proposals)),
@@ -1107,5 +1107,40 @@ mod tests {
         resize_rgb(rgb.crop(rect).unwrap(), 29, 17, &mut resampled).unwrap();
         assert_eq!(copied, resampled);
         assert!(working_image(rgb, &layer, &mut copied[..10]).is_err());
+    }
+
+    /// The shared layer is the nearest at the frame's scale, when a farther one is too.
+    #[test]
+    fn the_shared_layer_is_the_nearest_at_the_frame_scale() {
+        let rects = [
+            Rect::new(0, 10, 200, 90),
+            Rect::new(20, 20, 150, 60),
+            Rect::new(40, 30, 100, 40),
+            Rect::new(60, 40, 50, 20),
+        ];
+        let cases: [(&[i8], Option<usize>); 8] = [
+            (&[0, 0, 0, 0], Some(0)),
+            (&[-1, 0, 0, 0], Some(1)),
+            (&[0, 0, 0, 1], Some(0)),
+            (&[-1, -1, 0, 0], Some(2)),
+            (&[-1, 0, 1, 1], None),
+            (&[0, 1], None),
+            (&[0], None),
+            (&[1, 0, -1, 0], Some(1)),
+        ];
+        for (shifts, want) in cases {
+            let layers: std::vec::Vec<LayerFrame> = shifts
+                .iter()
+                .zip(rects)
+                .map(|(&shift, rect)| LayerFrame { rect, shift })
+                .collect();
+            let camera = crate::config::Camera {
+                focal_q16: 1000 << 16,
+                height_mm: 1200,
+                horizon_q16: 20 << 16,
+            };
+            let c = PipelineConfig::new(200, 100, camera, FusionMode::FarToNear, &layers).unwrap();
+            assert_eq!(shared_layer(&c), want, "{shifts:?}");
+        }
     }
 }

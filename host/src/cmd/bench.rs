@@ -36,7 +36,7 @@ pub struct Args {
 fn stage_name(s: &Stage<'_>) -> String {
     match s {
         Stage::LayerImage { layer, .. } => format!("L{} crop+resample", layer + 1),
-        Stage::SharedEdges { .. } => "shared edges (layers at frame scale)".into(),
+        Stage::SharedEdges { .. } => "shared edges (frame-scale layers)".into(),
         Stage::LayerEdges { layer, .. } => format!("L{} edges", layer + 1),
         Stage::Fused { layer, .. } => format!("L{} fusion", layer + 1),
         Stage::Superpixels { layer, .. } => format!("L{} superpixels", layer + 1),
