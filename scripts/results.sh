@@ -5,10 +5,10 @@
 #   benchmark: tod synth, default scene config, seed 1, 48 train / 24 test frames at
 #              2048x1024 (test scenes are disjoint from training scenes)
 #   models:    Ours@1..Ours@4 (tod train --layers K --ucm: the release blend with the
-#              ultrametric contour map, as the shipped bundle), the baseline (one layer, plain fused
+#              ultrametric contour map, every layer at the frame's scale), the baseline (one layer, plain fused
 #              edges, no superpixels or occlusion classifier, same Edge Boxes and regressor),
 #              and the variants (farthest layer upscaled, release fusion, no UCM, nearest layer
-#              at half scale),
+#              at half scale: the shipped models/tod-default.todm),
 #              all with the edge forest of $EDGES
 #   runs:      tod detect (fixed point) on the test split, Ours@4 also with --float, the
 #              real road frame, tod eval, tod results-table, tod bench
@@ -129,6 +129,12 @@ fi
   fi
   echo "(configs/synth-default.toml), seed $SEED, $TRAIN training and $TEST test frames at"
   echo "2048x1024; test scenes never appear in training. Edge forest: \`$EDGES\`."
+  if cmp -s "$OUT/ours4-half.todm" models/tod-default.todm; then
+    echo "The shipped \`models/tod-default.todm\` is byte-identical to the bundle trained here as"
+    echo "\"Ours@4, nearest layer at half scale\"."
+  else
+    echo "The shipped \`models/tod-default.todm\` differs from every bundle trained here."
+  fi
   echo
   echo "## Pixel and box metrics (fixed-point core unless marked)"
   echo
@@ -158,7 +164,8 @@ fi
   cat "$OUT/bench.txt"
   echo '```'
   echo
-  echo "The variant with the nearest layer at half scale (\`--shifts -1,0,0,0\`), same frame:"
+  echo "The variant with the nearest layer at half scale (\`--shifts -1,0,0,0\`, the shipped"
+  echo "\`models/tod-default.todm\`), same frame:"
   echo
   echo '```'
   grep -E "^(shared|L1 |frame |scratch|held|stage region)" "$OUT/bench-half.txt"

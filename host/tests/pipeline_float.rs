@@ -863,8 +863,11 @@ fn plain_edges_release_fusion_and_scaled_layers() {
     // floored background band differs by up to 2 LSB on most pixels).
     assert!(most(&|g| g.image_px_differ) <= 2e-5);
     assert!(most(&|g| g.edges.0) <= 4e-4 && most(&|g| g.edges.1) <= 0.02);
-    assert!(most(&|g| g.fused.0) <= 9e-4 && most(&|g| g.fused.1) <= 0.018);
-    assert!(most(&|g| g.frame_occ.0) <= 3e-4);
+    // Since the layers at the frame's scale share the edges of the nearest of them (here R_2's,
+    // cut for R_3; before, each layer of this bundle detected its own): fused 9.14e-4 /
+    // 0.0197, frame map 3.03e-4, edges 3.55e-4 / 0.0162, score 1.50e-4, probability 3.29e-5.
+    assert!(most(&|g| g.fused.0) <= 1e-3 && most(&|g| g.fused.1) <= 0.022);
+    assert!(most(&|g| g.frame_occ.0) <= 3.4e-4);
     assert!(most(&|g| g.score_chain.0) <= 1.2e-3);
     assert!(pool.score_mean <= 7e-4 && pool.score_moved <= 5);
     // Measured 3.1e-5 with the dense tie-break band (1.7e-5 to 3.1e-5 per frame).
@@ -875,13 +878,17 @@ fn plain_edges_release_fusion_and_scaled_layers() {
     // move whose gain is below the core's Q16.16 step, which the core's truncated score sees
     // as no gain (checked: with the float refinement comparing scores floored to Q16.16 the
     // box is the core's).
-    assert!(pool.same_rects >= 0.9 && pool.same_positions >= 0.9);
+    // With the shared edges (the core's map changed): 15 of the 16 float boxes are core boxes,
+    // 13 at the same list position.
+    assert!(pool.same_rects >= 0.9 && pool.same_positions >= 0.75);
     assert!(pool.same_score <= 4e-5);
     // Float top-100 matched at IoU >= 0.9: 0.625 along the chain, 0.579 on the core's map with
     // the float orientation (about 16 boxes in all, so one box is 6 %). Both were 0.238 /
     // 0.359 while the float search broke the core's exact score ties by f64 rounding; the rest
     // is the orientation (same input above: 16 of 17).
-    assert!(share(&|g| g.pooled_props) >= 0.56);
+    // With the shared edges: 0.286 along the chain (4 of 14: frame 0's chain parts at the
+    // fused map, 0 of its 8), 0.750 on the core's map.
+    assert!(share(&|g| g.pooled_props) >= 0.25);
     assert!(share(&|g| g.iso_props) >= 0.52);
     // Measured 0.0050 (TPR at 0.5 % FPR; 2 instances, none recalled by either chain); 0.0144
     // before the float search's exact sums.
