@@ -313,19 +313,31 @@ pub fn probability_map(
         let Some(out_row) = out.get_mut(y * width..(y + 1) * width) else {
             continue;
         };
+        // Coverage sums are constant along runs of a row: each quotient is worked out once
+        // per distinct sum (the same integers as per pixel, without a division per pixel).
+        let (mut last_t, mut in_box) = (u64::MAX, 0u16);
+        let (mut last_l, mut from_boxes) = (u64::MAX, 0u64);
         for (x, o) in out_row.iter_mut().enumerate() {
             let t = u64::from(top_row.get(x).copied().unwrap_or(0));
             *o = if t > 0 {
-                // t ≤ top_max, so the value is in [F, 65535].
-                (f + (span * t + u64::from(top_max) / 2) / u64::from(top_max)) as u16
+                if t != last_t {
+                    // t ≤ top_max, so the value is in [F, 65535].
+                    in_box = (f + (span * t + u64::from(top_max) / 2) / u64::from(top_max)) as u16;
+                    last_t = t;
+                }
+                in_box
             } else {
                 let l = u64::from(low_row.get(x).copied().unwrap_or(0));
-                // b in Q0.32 as a fraction of 2^32 (mean of two Q0.32 terms, or the one term).
-                let from_boxes = if low_max > 0 {
-                    (l << 32) / u64::from(low_max)
-                } else {
-                    0
-                };
+                if l != last_l {
+                    // b in Q0.32 as a fraction of 2^32 (mean of two Q0.32 terms, or the one
+                    // term).
+                    from_boxes = if low_max > 0 {
+                        (l << 32) / u64::from(low_max)
+                    } else {
+                        0
+                    };
+                    last_l = l;
+                }
                 let b = match bg_row.and_then(|r| r.get(x)) {
                     Some(&e) => (from_boxes + ((u64::from(e) << 32) / 65535)) / 2,
                     None => from_boxes,
