@@ -431,8 +431,12 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
         stage("edge boxes", layer[6]),
         stage("fusion crop", layer[7]),
         stage(
-            "proposal features: integral image, HSV map",
-            proposal_features::scratch_len(c.width, c.height),
+            "proposal features: integral image over R_1, HSV map",
+            proposal_features::scratch_len_within(
+                c.width,
+                c.height,
+                c.layers().first().map_or(Rect::default(), |l| l.rect),
+            ),
         ),
         stage("ranking", prob_map::rank_scratch_len(cfg.max_proposals)),
         stage(
@@ -1017,7 +1021,9 @@ pub fn detect(
             got: cfg.max_proposals,
         })?;
     {
-        let maps = proposal_features::prepare(rgb, frame_occ, &mut *run.stage)?;
+        // The frame occlusion map is zero outside R_1 (every layer lies inside it): the
+        // integral image needs only R_1.
+        let maps = proposal_features::prepare_within(rgb, frame_occ, base, &mut *run.stage)?;
         proposal_features::features(&maps, boxes, feats)?;
     }
     observe(&Stage::Features {

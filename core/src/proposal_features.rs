@@ -82,7 +82,14 @@ const ONE: i64 = 1 << 16;
 
 /// Bytes of scratch [`prepare`] needs for a `width` x `height` frame.
 pub fn scratch_len(width: usize, height: usize) -> usize {
-    bytes_for::<u64>((width + 1).saturating_mul(height + 1))
+    scratch_len_within(width, height, Rect::new(0, 0, width as u32, height as u32))
+}
+
+/// Bytes of scratch [`prepare_within`] needs for a `width` x `height` frame whose edges are
+/// zero outside `support`: the integral image covers only `support`.
+pub fn scratch_len_within(width: usize, height: usize, support: Rect) -> usize {
+    let (sw, sh) = (support.w as usize, support.h as usize);
+    bytes_for::<u64>((sw + 1).saturating_mul(sh + 1))
         + bytes_for::<u64>(width.saturating_mul(height))
 }
 
@@ -91,7 +98,10 @@ pub fn scratch_len(width: usize, height: usize) -> usize {
 #[derive(Clone, Copy, Debug)]
 pub struct FeatureMaps<'a> {
     edges: ImageView<'a, u16>,
-    /// (W + 1) x (H + 1), row-major; entry (x, y) sums pixels `0..x`, `0..y`.
+    /// The rectangle outside of which every edge is 0; the integral image covers it.
+    support: Rect,
+    /// (support.w + 1) x (support.h + 1), row-major; entry (x, y) sums the support's pixels
+    /// `0..x`, `0..y` (support coordinates).
     integral: &'a [u64],
     /// W x H, row-major: each pixel's [`Hsv`], packed ([`pack`]).
     hsv: &'a [u64],
@@ -106,6 +116,20 @@ pub fn prepare<'a>(
     edges: ImageView<'a, u16>,
     scratch: &'a mut [u8],
 ) -> Result<FeatureMaps<'a>, Error> {
+    let all = Rect::new(0, 0, rgb.width() as u32, rgb.height() as u32);
+    prepare_within(rgb, edges, all, scratch)
+}
+
+/// [`prepare`] for an edge map that is zero outside `support` (e.g. the frame occlusion map,
+/// zero outside the nearest layer's rectangle): the integral image covers `support` only
+/// ([`scratch_len_within`] bytes), and every feature is the same as [`prepare`]'s. A nonzero
+/// edge outside `support`, or a `support` outside the frame, is `ParameterOutOfRange`.
+pub fn prepare_within<'a>(
+    rgb: ImageView<'a, [u8; 3]>,
+    edges: ImageView<'a, u16>,
+    support: Rect,
+    scratch: &'a mut [u8],
+) -> Result<FeatureMaps<'a>, Error> {
     let (width, height) = (rgb.width(), rgb.height());
     if (edges.width(), edges.height()) != (width, height) {
         return Err(Error::SizeMismatch {
@@ -113,13 +137,27 @@ pub fn prepare<'a>(
             got: (edges.width(), edges.height()),
         });
     }
-    if width.saturating_mul(height) >= MAX_PIXELS {
+    if width.saturating_mul(height) >= MAX_PIXELS || !support.fits_in(width, height) {
         return Err(Error::ParameterOutOfRange);
     }
-    let stride = width + 1;
-    let mut arena = Arena::new(scratch);
-    let integral: &mut [u64] = arena.take(stride * (height + 1))?;
+    let (x0, y0) = (support.x as usize, support.y as usize);
+    let (sw, sh) = (support.w as usize, support.h as usize);
     for (y, row) in edges.rows().enumerate() {
+        let inside = y >= y0 && y < y0 + sh;
+        let (left, rest) = row.split_at(if inside { x0 } else { row.len() });
+        let right = rest.get(sw..).unwrap_or(&[]);
+        if left.iter().chain(right).any(|&e| e != 0) {
+            return Err(Error::ParameterOutOfRange);
+        }
+    }
+    let stride = sw + 1;
+    let mut arena = Arena::new(scratch);
+    let integral: &mut [u64] = arena.take(stride * (sh + 1))?;
+    for y in 0..sh {
+        let row = edges
+            .row(y0 + y)
+            .and_then(|r| r.get(x0..x0 + sw))
+            .ok_or(Error::RectOutOfBounds)?;
         let (above, below) = integral.split_at_mut((y + 1) * stride);
         let prev = &above[y * stride..];
         let cur = &mut below[..stride];
@@ -138,6 +176,7 @@ pub fn prepare<'a>(
     }
     Ok(FeatureMaps {
         edges,
+        support,
         integral,
         hsv: hsv_map,
         width,
@@ -163,15 +202,22 @@ impl FeatureMaps<'_> {
 
     fn at(&self, x: usize, y: usize) -> u64 {
         self.integral
-            .get(y * (self.width + 1) + x)
+            .get(y * (self.support.w as usize + 1) + x)
             .copied()
             .unwrap_or(0)
     }
 
-    /// (Σ edge in Q0.16 units, #(edge > 0)) over `r`, which must lie inside the frame.
+    /// (Σ edge in Q0.16 units, #(edge > 0)) over `r`, which must lie inside the frame: the
+    /// sums over its part inside the support (edges are 0 elsewhere).
     pub fn edge_sums(&self, r: Rect) -> (u64, u64) {
-        let (x0, y0) = (r.x as usize, r.y as usize);
-        let (x1, y1) = (x0 + r.w as usize, y0 + r.h as usize);
+        let Some(c) = r.intersection(&self.support) else {
+            return (0, 0);
+        };
+        let (x0, y0) = (
+            (c.x - self.support.x) as usize,
+            (c.y - self.support.y) as usize,
+        );
+        let (x1, y1) = (x0 + c.w as usize, y0 + c.h as usize);
         // Packed fields never borrow from each other: each field's box sum is non-negative.
         let v = self
             .at(x1, y1)
@@ -713,6 +759,79 @@ mod tests {
             assert!(w.div_ceil(s) * h.div_ceil(s) <= MAX_SAMPLES);
             assert!(s == 1 || w.div_ceil(s - 1) * h.div_ceil(s - 1) > MAX_SAMPLES);
         }
+    }
+
+    /// With edges zero outside a support rectangle, the integral image over the support gives
+    /// every feature of the full-frame one, for boxes inside, across and outside the support;
+    /// a nonzero edge outside the support is refused.
+    #[test]
+    fn integral_over_the_support_gives_the_same_features() {
+        let (w, h) = (61, 37);
+        let support = Rect::new(9, 5, 40, 23);
+        let mut seed = 0x1234_5678_u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        let rgb: Vec<[u8; 3]> = (0..w * h)
+            .map(|_| {
+                let v = next();
+                [v as u8, (v >> 8) as u8, (v >> 16) as u8]
+            })
+            .collect();
+        let mut edges: Vec<u16> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as u32, (i / w) as u32);
+                let inside = x >= support.x
+                    && x < support.x + support.w
+                    && y >= support.y
+                    && y < support.y + support.h;
+                if inside && next() % 3 == 0 {
+                    (next() >> 16) as u16 | 1
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let mut boxes = vec![
+            prop(0, 0, w as u32, h as u32, 5),
+            prop(support.x, support.y, support.w, support.h, 7),
+            prop(0, 0, 9, 5, 1),
+            prop(50, 30, 11, 7, 2),
+        ];
+        for _ in 0..300 {
+            let (bw, bh) = (1 + next() % 40, 1 + next() % 30);
+            let (x, y) = (next() % (w as u32 - bw + 1), next() % (h as u32 - bh + 1));
+            boxes.push(prop(x, y, bw, bh, next() % 70_000));
+        }
+        let want = run(&rgb, &edges, w, h, &boxes);
+        let (rv, ev) = (
+            ImageView::new(&rgb, w, h).unwrap(),
+            ImageView::new(&edges, w, h).unwrap(),
+        );
+        let mut scratch = vec![0u8; scratch_len_within(w, h, support)];
+        assert!(scratch.len() < scratch_len(w, h));
+        let maps = prepare_within(rv, ev, support, &mut scratch).unwrap();
+        let mut got = vec![[0; PROPOSAL_FEATURES]; boxes.len()];
+        features(&maps, &boxes, &mut got).unwrap();
+        assert_eq!(got, want);
+        // A nonzero edge just left of, then just below, the support.
+        for at in [support.y as usize * w + support.x as usize - 1, 28 * w + 20] {
+            edges[at] = 9;
+            let ev = ImageView::new(&edges, w, h).unwrap();
+            let mut scratch = vec![0u8; scratch_len_within(w, h, support)];
+            assert_eq!(
+                prepare_within(rv, ev, support, &mut scratch).err(),
+                Some(Error::ParameterOutOfRange)
+            );
+            edges[at] = 0;
+        }
+        let outside = Rect::new(30, 20, 40, 20);
+        let ev = ImageView::new(&edges, w, h).unwrap();
+        let mut scratch = vec![0u8; scratch_len_within(w, h, outside)];
+        assert!(prepare_within(rv, ev, outside, &mut scratch).is_err());
     }
 
     #[test]
