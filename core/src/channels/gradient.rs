@@ -32,6 +32,12 @@ const NORM_CONST_Q15: u32 = 328;
 /// Newton step from any positive estimate lands at or above the root, and for the gradient's
 /// range (below 2⁴⁰) within a few units of it; the last loop steps down to the exact root.
 pub fn isqrt(n: u64) -> u64 {
+    root(n)
+}
+
+/// [`isqrt`], inlined into the gradient loop.
+#[inline(always)]
+fn root(n: u64) -> u64 {
     if n < 2 {
         return n;
     }
@@ -85,6 +91,12 @@ const fn isqrt_bitwise(n: u64) -> u64 {
 
 /// The angle of (`dx`, `dy`) mod π, in units of π/65536, in [0, 65536).
 pub fn orientation(dx: i32, dy: i32) -> u16 {
+    angle(dx, dy)
+}
+
+/// [`orientation`], inlined into the gradient loop.
+#[inline(always)]
+fn angle(dx: i32, dy: i32) -> u16 {
     let (dx, dy) = if dy < 0 {
         (-i64::from(dx), -i64::from(dy))
     } else {
@@ -112,15 +124,21 @@ pub fn orientation(dx: i32, dy: i32) -> u16 {
     (theta & 0xFFFF) as u16
 }
 
-/// One-sided at the ends, central inside: `I[i+1] - I[i-1]`, doubled at the ends so every
-/// difference is twice the derivative.
-fn diff(prev: u16, next: u16, one_sided: bool) -> i32 {
-    let d = i32::from(next) - i32::from(prev);
-    if one_sided {
-        2 * d
-    } else {
-        d
+/// The best plane's gradient of one pixel from the three planes' doubled differences
+/// (`dx`, `dy`): magnitude (Q1.15) and orientation (π/65536). The plane with the largest
+/// `dx² + dy²` wins, the first one on ties.
+#[inline(always)]
+fn pixel(d: [(i32, i32); 3]) -> (u16, u16) {
+    let mut best = (0u64, 0i32, 0i32);
+    for (dx, dy) in d {
+        let m2 = (i64::from(dx) * i64::from(dx) + i64::from(dy) * i64::from(dy)) as u64;
+        if m2 > best.0 {
+            best = (m2, dx, dy);
+        }
     }
+    // M = sqrt(dx² + dy²) / 2 / 65536 in Q1.15 = sqrt(m2) / 4, rounded.
+    let m = (root(best.0 * 4) + 4) >> 3;
+    (m as u16, angle(best.1, best.2))
 }
 
 /// Gradient magnitude (Q1.15) and orientation (π/65536) of three colour planes of the same
@@ -148,38 +166,86 @@ pub fn magnitude_orientation(
         }
     }
     for y in 0..h {
+        // Rows above and below (clamped), and the factor that doubles a one-sided difference
+        // (0 for a single row, where there is no vertical difference).
         let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        let y_one_sided = y == 0 || y == h - 1;
-        for x in 0..w {
-            let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
-            let x_one_sided = x == 0 || x == w - 1;
-            let mut best = (0u64, 0i32, 0i32);
-            for p in &planes {
-                let (Some(r), Some(ra), Some(rb)) = (p.row(y), p.row(ya), p.row(yb)) else {
-                    return Err(Error::EmptyImage);
-                };
-                let dx = if w > 1 {
-                    diff(r[xa], r[xb], x_one_sided)
-                } else {
-                    0
-                };
-                let dy = if h > 1 {
-                    diff(ra[x], rb[x], y_one_sided)
-                } else {
-                    0
-                };
-                let m2 = (i64::from(dx) * i64::from(dx) + i64::from(dy) * i64::from(dy)) as u64;
-                if m2 > best.0 {
-                    best = (m2, dx, dy);
-                }
-            }
-            // M = sqrt(dx² + dy²) / 2 / 65536 in Q1.15 = sqrt(m2) / 4, rounded.
-            let m = (isqrt(best.0 * 4) + 4) >> 3;
-            mag[y * w + x] = m as u16;
-            orient[y * w + x] = orientation(best.1, best.2);
+        let sy = if h == 1 {
+            0
+        } else if y == 0 || y == h - 1 {
+            2
+        } else {
+            1
+        };
+        let mut rows = [[&[][..]; 3]; 3];
+        for (r, p) in rows.iter_mut().zip(&planes) {
+            let (Some(a), Some(c), Some(b)) = (p.row(ya), p.row(y), p.row(yb)) else {
+                return Err(Error::EmptyImage);
+            };
+            *r = [a, c, b];
+        }
+        let o = y * w;
+        let (mo, oo) = (&mut mag[o..o + w], &mut orient[o..o + w]);
+        if sy == 1 {
+            gradient_row::<1>(&rows, mo, oo);
+        } else if sy == 2 {
+            gradient_row::<2>(&rows, mo, oo);
+        } else {
+            gradient_row::<0>(&rows, mo, oo);
         }
     }
     Ok(())
+}
+
+/// The `n` interior columns of one plane's rows (above, at, below): the rows above and below
+/// at x, the row at x − 1 and at x + 1, each exactly `n` long.
+#[inline(always)]
+fn interior<'a>(rows: &[&'a [u16]; 3], n: usize) -> Option<[&'a [u16]; 4]> {
+    let [a, c, b] = *rows;
+    Some([a.get(1..=n)?, c.get(..n)?, c.get(2..n + 2)?, b.get(1..=n)?])
+}
+
+/// One output row of [`magnitude_orientation`]: `rows[k]` holds plane `k`'s rows above, at
+/// and below (each `mag.len()` long), `SY` the vertical difference's factor (1 inside, 2 on
+/// the first and last rows, 0 for a single row).
+#[inline(always)]
+fn gradient_row<const SY: i32>(rows: &[[&[u16]; 3]; 3], mag: &mut [u16], orient: &mut [u16]) {
+    let w = mag.len().min(orient.len());
+    if w == 0 {
+        return;
+    }
+    // A border column: one-sided horizontal difference, doubled (none if w = 1).
+    let border = |x: usize| -> (u16, u16) {
+        let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
+        let sx = if w == 1 { 0 } else { 2 };
+        let at = |r: &[u16], i: usize| i32::from(r.get(i).copied().unwrap_or(0));
+        pixel(rows.map(|[a, c, b]| (sx * (at(c, xb) - at(c, xa)), SY * (at(b, x) - at(a, x)))))
+    };
+    (mag[0], orient[0]) = border(0);
+    if w == 1 {
+        return;
+    }
+    (mag[w - 1], orient[w - 1]) = border(w - 1);
+    // Interior columns: central differences, every slice exactly n long (no bounds checks).
+    let n = w.saturating_sub(2);
+    let (Some([a0, p0, n0, b0]), Some([a1, p1, n1, b1]), Some([a2, p2, n2, b2])) = (
+        interior(&rows[0], n),
+        interior(&rows[1], n),
+        interior(&rows[2], n),
+    ) else {
+        return;
+    };
+    let (Some(mo), Some(oo)) = (mag.get_mut(1..=n), orient.get_mut(1..=n)) else {
+        return;
+    };
+    let v = |s: &[u16], i: usize| i32::from(s[i]);
+    for i in 0..n {
+        let d = [
+            (v(n0, i) - v(p0, i), SY * (v(b0, i) - v(a0, i))),
+            (v(n1, i) - v(p1, i), SY * (v(b1, i) - v(a1, i))),
+            (v(n2, i) - v(p2, i), SY * (v(b2, i) - v(a2, i))),
+        ];
+        (mo[i], oo[i]) = pixel(d);
+    }
 }
 
 /// Normalises the magnitude in place: `M / (S + 0.01)` with `S` the triangle-smoothed
