@@ -258,9 +258,138 @@ pub fn normalise(mag: &mut [u16], smoothed: &[u16]) -> Result<(), Error> {
         });
     }
     for (m, &s) in mag.iter_mut().zip(smoothed) {
-        let den = u32::from(s) + NORM_CONST_Q15;
-        let q = ((u32::from(*m) << 11) + den / 2) / den;
-        *m = q.min(u32::from(u16::MAX)) as u16;
+        *m = normalised(*m, s);
+    }
+    Ok(())
+}
+
+/// One pixel of [`normalise`]: `m / (s + 0.01)` rounded, Q1.15 in, Q5.11 out.
+#[inline(always)]
+fn normalised(m: u16, s: u16) -> u16 {
+    let den = u32::from(s) + NORM_CONST_Q15;
+    let q = ((u32::from(m) << 11) + den / 2) / den;
+    q.min(u32::from(u16::MAX)) as u16
+}
+
+/// The four histogram weights of one pixel (normalised magnitude `m`, orientation `o`), in
+/// Q14 of `m`: `m · (1 − frac)` in bin `o >> 14`, `m · frac` in the next (mod 4), 0 elsewhere.
+/// Each is below 2^30.
+#[inline(always)]
+fn bin_weights(m: u16, o: u16) -> [u32; ORIENTATIONS] {
+    let (m, o) = (u32::from(m), u32::from(o));
+    let b0 = o >> 14;
+    let b1 = (b0 + 1) & 3;
+    let frac = o & 16383;
+    let (lo, hi) = (m * (16384 - frac), m * frac);
+    core::array::from_fn(|k| {
+        let k = k as u32;
+        (if b0 == k { lo } else { 0 }) + if b1 == k { hi } else { 0 }
+    })
+}
+
+/// The pixel pairs of three rows, side by side.
+fn pairs<'a>(
+    m: &'a [u16],
+    s: &'a [u16],
+    o: &'a [u16],
+) -> impl Iterator<Item = ((&'a [u16], &'a [u16]), &'a [u16])> {
+    m.chunks_exact(2)
+        .zip(s.chunks_exact(2))
+        .zip(o.chunks_exact(2))
+}
+
+/// [`normalise`], then the magnitude channel and the [`histogram`] of the result, in one pass
+/// (the normalised magnitude is not stored): with `bin` 2 the magnitude channel is the 2x2
+/// average ([`super::resample::half`]) and the histograms have 2x2 cells, with `bin` 1 it is
+/// the normalised magnitude itself and the cells are pixels. `mag`, `smoothed` and `orient`
+/// are `width · height` (Q1.15, Q1.15, π/65536); `mag_out` takes `(width/bin) · (height/bin)`
+/// (Q5.11) and `hist_out` four such planes (Q5.11). The same integers as the three stages.
+pub fn normalised_channels(
+    mag: ImageView<'_, u16>,
+    smoothed: ImageView<'_, u16>,
+    orient: ImageView<'_, u16>,
+    bin: usize,
+    mag_out: &mut [u16],
+    hist_out: &mut [u16],
+) -> Result<(), Error> {
+    let (w, h) = (mag.width(), mag.height());
+    for p in [smoothed, orient] {
+        if (p.width(), p.height()) != (w, h) {
+            return Err(Error::SizeMismatch {
+                expected: (w, h),
+                got: (p.width(), p.height()),
+            });
+        }
+    }
+    if bin != 1 && bin != 2 {
+        return Err(Error::ParameterOutOfRange);
+    }
+    let (wb, hb) = (w / bin, h / bin);
+    let plane = wb * hb;
+    if plane == 0 {
+        return Err(Error::EmptyImage);
+    }
+    for (len, needed) in [
+        (mag_out.len(), plane),
+        (hist_out.len(), ORIENTATIONS * plane),
+    ] {
+        if len < needed {
+            return Err(Error::BufferTooSmall { needed, got: len });
+        }
+    }
+    let (h0, rest) = hist_out.split_at_mut(plane);
+    let (h1, rest) = rest.split_at_mut(plane);
+    let (h2, h3) = rest.split_at_mut(plane);
+    let rows = |y: usize| match (mag.row(y), smoothed.row(y), orient.row(y)) {
+        (Some(m), Some(s), Some(o)) => Ok((m, s, o)),
+        _ => Err(Error::EmptyImage),
+    };
+    for cy in 0..hb {
+        let c = cy * wb..(cy + 1) * wb;
+        let out = (
+            &mut mag_out[c.clone()],
+            &mut h0[c.clone()],
+            &mut h1[c.clone()],
+        );
+        let (mo, o0, o1) = out;
+        let (o2, o3) = (&mut h2[c.clone()], &mut h3[c]);
+        if bin == 1 {
+            let (m, s, o) = rows(cy)?;
+            let it = mo.iter_mut().zip(o0.iter_mut()).zip(o1.iter_mut());
+            let it = it.zip(o2.iter_mut()).zip(o3.iter_mut());
+            for (((((mo, o0), o1), o2), o3), ((&m, &s), &o)) in it.zip(m.iter().zip(s).zip(o)) {
+                let n = normalised(m, s);
+                *mo = n;
+                let acc = bin_weights(n, o);
+                // (acc + den/2) / den with den = 2^14.
+                let q = |a: u32| ((a + (1 << 13)) >> 14) as u16;
+                (*o0, *o1, *o2, *o3) = (q(acc[0]), q(acc[1]), q(acc[2]), q(acc[3]));
+            }
+        } else {
+            let (ma, sa, oa) = rows(2 * cy)?;
+            let (mb, sb, ob) = rows(2 * cy + 1)?;
+            let it = mo.iter_mut().zip(o0.iter_mut()).zip(o1.iter_mut());
+            let it = it.zip(o2.iter_mut()).zip(o3.iter_mut());
+            let cells = pairs(ma, sa, oa).zip(pairs(mb, sb, ob));
+            for (((((mo, o0), o1), o2), o3), (((m0, s0), q0), ((m1, s1), q1))) in it.zip(cells) {
+                let mut sum = 0u32;
+                let mut acc = [0u32; ORIENTATIONS];
+                for (m, s, o) in [(m0, s0, q0), (m1, s1, q1)] {
+                    for ((&m, &s), &o) in m.iter().zip(s).zip(o) {
+                        let n = normalised(m, s);
+                        sum += u32::from(n);
+                        for (a, wgt) in acc.iter_mut().zip(bin_weights(n, o)) {
+                            // Four weights below 2^30 and the rounding below stay under 2^32.
+                            *a += wgt;
+                        }
+                    }
+                }
+                *mo = ((sum + 2) >> 2) as u16;
+                // (acc + den/2) / den with den = 4 · 2^14.
+                let q = |a: u32| ((a + (1 << 15)) >> 16) as u16;
+                (*o0, *o1, *o2, *o3) = (q(acc[0]), q(acc[1]), q(acc[2]), q(acc[3]));
+            }
+        }
     }
     Ok(())
 }
@@ -391,5 +520,151 @@ mod tests {
         assert_eq!(m[2], 16384);
         assert_eq!(m[0], 0);
         assert!(o.iter().all(|&v| v == 0));
+    }
+
+    /// Odd and small shapes (2x2, 3x5, widths around the vector widths, single rows and
+    /// columns) for the fused and row-sliced paths against their stage-by-stage oracles.
+    const SHAPES: [(usize, usize); 14] = [
+        (1, 1),
+        (2, 2),
+        (3, 5),
+        (5, 3),
+        (1, 7),
+        (7, 1),
+        (2, 9),
+        (9, 2),
+        (17, 9),
+        (31, 4),
+        (33, 7),
+        (64, 3),
+        (65, 11),
+        (8, 40),
+    ];
+    const MAX: usize = 65 * 40;
+
+    fn fill(buf: &mut [u16], seed: &mut u32, mask: u16) {
+        for v in buf.iter_mut() {
+            *seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            *v = ((*seed >> 16) as u16) & mask;
+        }
+    }
+
+    /// The gradient stage pixel by pixel, as it was first written: per pixel and plane the
+    /// clamped neighbours, the doubled one-sided difference at the borders.
+    fn magnitude_orientation_oracle(
+        planes: [ImageView<'_, u16>; 3],
+        mag: &mut [u16],
+        ori: &mut [u16],
+    ) {
+        let (w, h) = (planes[0].width(), planes[0].height());
+        let diff = |prev: u16, next: u16, one_sided: bool| {
+            let d = i32::from(next) - i32::from(prev);
+            if one_sided {
+                2 * d
+            } else {
+                d
+            }
+        };
+        for y in 0..h {
+            let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
+            for x in 0..w {
+                let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
+                let mut best = (0u64, 0i32, 0i32);
+                for p in &planes {
+                    let at = |x, y| p.get(x, y).unwrap();
+                    let dx = if w > 1 {
+                        diff(at(xa, y), at(xb, y), x == 0 || x == w - 1)
+                    } else {
+                        0
+                    };
+                    let dy = if h > 1 {
+                        diff(at(x, ya), at(x, yb), y == 0 || y == h - 1)
+                    } else {
+                        0
+                    };
+                    let m2 = (i64::from(dx) * i64::from(dx) + i64::from(dy) * i64::from(dy)) as u64;
+                    if m2 > best.0 {
+                        best = (m2, dx, dy);
+                    }
+                }
+                mag[y * w + x] = ((isqrt(best.0 * 4) + 4) >> 3) as u16;
+                ori[y * w + x] = orientation(best.1, best.2);
+            }
+        }
+    }
+
+    #[test]
+    fn row_sliced_gradient_matches_the_pixel_oracle() {
+        let mut seed = 3u32;
+        for (w, h) in SHAPES {
+            // Full-range noise, small values (many ties and zero gradients), saturated steps.
+            for mask in [0xFFFF, 0x0003, 0x8000] {
+                let mut planes = [[0u16; MAX]; 3];
+                for p in planes.iter_mut() {
+                    fill(&mut p[..w * h], &mut seed, mask);
+                }
+                let views = planes
+                    .each_ref()
+                    .map(|p| ImageView::new(&p[..w * h], w, h).unwrap());
+                let (mut m, mut o) = ([0u16; MAX], [0u16; MAX]);
+                let (mut m_ref, mut o_ref) = ([0u16; MAX], [0u16; MAX]);
+                magnitude_orientation(views, &mut m, &mut o).unwrap();
+                magnitude_orientation_oracle(views, &mut m_ref, &mut o_ref);
+                assert_eq!(m[..w * h], m_ref[..w * h], "{w}x{h} mask {mask:#x}");
+                assert_eq!(o[..w * h], o_ref[..w * h], "{w}x{h} mask {mask:#x}");
+            }
+        }
+    }
+
+    fn view_of(p: &[u16; MAX], w: usize, h: usize) -> ImageView<'_, u16> {
+        ImageView::new(&p[..w * h], w, h).unwrap()
+    }
+
+    #[test]
+    fn fused_normalisation_matches_the_three_stages() {
+        let mut seed = 5u32;
+        for (w, h) in SHAPES {
+            for bin in [1usize, 2] {
+                let (wb, hb) = (w / bin, h / bin);
+                if wb == 0 || hb == 0 {
+                    continue;
+                }
+                for (mmask, smask) in [(0xFFFF, 0xFFFF), (0xFFFF, 0x00FF), (0x0FFF, 0x0000)] {
+                    let (mut m, mut s, mut o) = ([0u16; MAX], [0u16; MAX], [0u16; MAX]);
+                    fill(&mut m[..w * h], &mut seed, mmask);
+                    fill(&mut s[..w * h], &mut seed, smask);
+                    fill(&mut o[..w * h], &mut seed, 0xFFFF);
+                    let view = |p| view_of(p, w, h);
+                    let plane = wb * hb;
+                    let (mut mo, mut ho) = ([0u16; MAX], [0u16; 4 * MAX]);
+                    normalised_channels(view(&m), view(&s), view(&o), bin, &mut mo, &mut ho)
+                        .unwrap();
+                    // The stages: normalise in place, then the magnitude channel, the histogram.
+                    let mut n = m;
+                    normalise(&mut n[..w * h], &s[..w * h]).unwrap();
+                    let mut mo_ref = [0u16; MAX];
+                    if bin == 2 {
+                        crate::channels::resample::half(view(&n), &mut mo_ref).unwrap();
+                    } else {
+                        mo_ref[..plane].copy_from_slice(&n[..plane]);
+                    }
+                    let mut ho_ref = [0u16; 4 * MAX];
+                    histogram(view(&n), view(&o), bin, &mut ho_ref).unwrap();
+                    assert_eq!(mo[..plane], mo_ref[..plane], "{w}x{h} bin {bin}");
+                    assert_eq!(ho[..4 * plane], ho_ref[..4 * plane], "{w}x{h} bin {bin}");
+                }
+            }
+        }
+        // Bad input is refused, never a panic.
+        let z = [0u16; 12];
+        let v = ImageView::new(&z, 4, 3).unwrap();
+        let v2 = ImageView::new(&z, 3, 4).unwrap();
+        let (mut a, mut b) = ([0u16; 12], [0u16; 48]);
+        assert!(normalised_channels(v, v, v, 3, &mut a, &mut b).is_err());
+        assert!(normalised_channels(v, v2, v, 1, &mut a, &mut b).is_err());
+        assert!(normalised_channels(v, v, v, 1, &mut a[..11], &mut b).is_err());
+        assert!(normalised_channels(v, v, v, 2, &mut a, &mut b[..7]).is_err());
+        let one = ImageView::new(&z[..3], 3, 1).unwrap();
+        assert!(normalised_channels(one, one, one, 2, &mut a, &mut b).is_err());
     }
 }

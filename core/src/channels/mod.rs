@@ -134,31 +134,28 @@ pub fn compute_into<'a>(
     let reg: &mut [u16] = outputs.take(CHANNELS * n2)?;
     let sim: &mut [u16] = outputs.take(CHANNELS * n2)?;
 
-    // Colour: LUV at full resolution, channels 0-2 at half.
+    // Colour: LUV at full resolution, channels 0-2 at half, in one pass.
     {
         let (l, rest) = luv.split_at_mut(n);
         let (u, v) = rest.split_at_mut(n);
-        luv::convert(rgb, l, u, v)?;
-    }
-    for k in 0..3 {
-        let plane = ImageView::new(&luv[k * n..(k + 1) * n], w, h)?;
-        resample::half(plane, &mut chns[k * n2..(k + 1) * n2])?;
+        luv::convert_half(rgb, l, u, v, &mut chns[..3 * n2])?;
     }
 
-    // Scale 1: gradients of the full-resolution LUV, histograms over 2x2 cells.
+    // Scale 1: gradients of the full-resolution LUV, histograms over 2x2 cells; the
+    // normalisation, the magnitude channel and the histograms in one pass.
     {
         let planes = [0, 1, 2].map(|k| ImageView::new(&luv[k * n..(k + 1) * n], w, h));
         let [p0, p1, p2] = planes;
         gradient::magnitude_orientation([p0?, p1?, p2?], mag, ori)?;
         triangle::smooth(ImageView::new(mag, w, h)?, NORM_RADIUS, tmp, sm)?;
-        gradient::normalise(mag, sm)?;
         let (_, rest) = chns.split_at_mut(3 * n2);
         let (m1, rest) = rest.split_at_mut(n2);
-        resample::half(ImageView::new(mag, w, h)?, m1)?;
-        gradient::histogram(
+        gradient::normalised_channels(
             ImageView::new(mag, w, h)?,
+            ImageView::new(sm, w, h)?,
             ImageView::new(ori, w, h)?,
             2,
+            m1,
             &mut rest[..4 * n2],
         )?;
     }
@@ -171,14 +168,14 @@ pub fn compute_into<'a>(
         let (mag2, ori2, sm2) = (&mut mag[..n2], &mut ori[..n2], &mut sm[..n2]);
         gradient::magnitude_orientation([p0?, p1?, p2?], mag2, ori2)?;
         triangle::smooth(ImageView::new(mag2, w2, h2)?, NORM_RADIUS, tmp, sm2)?;
-        gradient::normalise(mag2, sm2)?;
         let (_, rest) = rest.split_at_mut(5 * n2);
         let (m2, hist2) = rest.split_at_mut(n2);
-        m2.copy_from_slice(mag2);
-        gradient::histogram(
+        gradient::normalised_channels(
             ImageView::new(mag2, w2, h2)?,
+            ImageView::new(sm2, w2, h2)?,
             ImageView::new(ori2, w2, h2)?,
             1,
+            m2,
             &mut hist2[..4 * n2],
         )?;
     }

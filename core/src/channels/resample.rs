@@ -27,15 +27,18 @@ pub fn half(src: ImageView<'_, u16>, dst: &mut [u16]) -> Result<(), Error> {
         let (Some(a), Some(b)) = (src.row(2 * y), src.row(2 * y + 1)) else {
             return Err(Error::EmptyImage);
         };
-        for (x, o) in dst[y * w2..(y + 1) * w2].iter_mut().enumerate() {
-            let s = u32::from(a[2 * x])
-                + u32::from(a[2 * x + 1])
-                + u32::from(b[2 * x])
-                + u32::from(b[2 * x + 1]);
-            *o = ((s + 2) >> 2) as u16;
-        }
+        half_row(a, b, &mut dst[y * w2..(y + 1) * w2]);
     }
     Ok(())
+}
+
+/// One output row of [`half`] from the input rows `a` and `b`: `out[x]` is the rounded mean of
+/// `a[2x]`, `a[2x + 1]`, `b[2x]`, `b[2x + 1]` (as many outputs as all three allow).
+pub(crate) fn half_row(a: &[u16], b: &[u16], out: &mut [u16]) {
+    for ((o, a), b) in out.iter_mut().zip(a.chunks_exact(2)).zip(b.chunks_exact(2)) {
+        let s = u32::from(a[0]) + u32::from(a[1]) + u32::from(b[0]) + u32::from(b[1]);
+        *o = ((s + 2) >> 2) as u16;
+    }
 }
 
 #[cfg(test)]
