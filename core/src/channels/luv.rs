@@ -66,9 +66,11 @@ pub fn rgb_to_luv(rgb: [u8; 3]) -> (u16, u16, u16) {
     let (ux, vy) = if d == 0 {
         (0, 0)
     } else {
+        // Non-negative operands: an unsigned division (the same quotients).
+        let (ud, h) = (d as u64, (d / 2) as u64);
         (
-            (l * 52 * i64::from(x) + d / 2) / d,
-            (l * 117 * i64::from(y) + d / 2) / d,
+            (((l * 52 * i64::from(x)) as u64 + h) / ud) as i64,
+            (((l * 117 * i64::from(y)) as u64 + h) / ud) as i64,
         )
     };
     let u = ux - ((l * U_WHITE + (1 << 23)) >> 24) + U_OFFSET;
