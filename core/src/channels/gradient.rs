@@ -276,15 +276,19 @@ fn normalised(m: u16, s: u16) -> u16 {
 /// Each is below 2^30.
 #[inline(always)]
 fn bin_weights(m: u16, o: u16) -> [u32; ORIENTATIONS] {
+    let mut acc = [0u32; ORIENTATIONS];
+    add_weights(&mut acc, m, o);
+    acc
+}
+
+/// Adds the [`bin_weights`] of one pixel to `acc`: two additions at the pixel's two bins.
+#[inline(always)]
+fn add_weights(acc: &mut [u32; ORIENTATIONS], m: u16, o: u16) {
     let (m, o) = (u32::from(m), u32::from(o));
-    let b0 = o >> 14;
-    let b1 = (b0 + 1) & 3;
+    let b0 = (o >> 14) as usize % ORIENTATIONS;
     let frac = o & 16383;
-    let (lo, hi) = (m * (16384 - frac), m * frac);
-    core::array::from_fn(|k| {
-        let k = k as u32;
-        (if b0 == k { lo } else { 0 }) + if b1 == k { hi } else { 0 }
-    })
+    acc[b0] += m * (16384 - frac);
+    acc[(b0 + 1) % ORIENTATIONS] += m * frac;
 }
 
 /// The pixel pairs of three rows, side by side.
@@ -378,10 +382,8 @@ pub fn normalised_channels(
                     for ((&m, &s), &o) in m.iter().zip(s).zip(o) {
                         let n = normalised(m, s);
                         sum += u32::from(n);
-                        for (a, wgt) in acc.iter_mut().zip(bin_weights(n, o)) {
-                            // Four weights below 2^30 and the rounding below stay under 2^32.
-                            *a += wgt;
-                        }
+                        // Four weights below 2^30 and the rounding below stay under 2^32.
+                        add_weights(&mut acc, n, o);
                     }
                 }
                 *mo = ((sum + 2) >> 2) as u16;
