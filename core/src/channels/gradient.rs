@@ -166,16 +166,7 @@ pub fn magnitude_orientation(
         }
     }
     for y in 0..h {
-        // Rows above and below (clamped), and the factor that doubles a one-sided difference
-        // (0 for a single row, where there is no vertical difference).
         let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        let sy = if h == 1 {
-            0
-        } else if y == 0 || y == h - 1 {
-            2
-        } else {
-            1
-        };
         let mut rows = [[&[][..]; 3]; 3];
         for (r, p) in rows.iter_mut().zip(&planes) {
             let (Some(a), Some(c), Some(b)) = (p.row(ya), p.row(y), p.row(yb)) else {
@@ -184,16 +175,29 @@ pub fn magnitude_orientation(
             *r = [a, c, b];
         }
         let o = y * w;
-        let (mo, oo) = (&mut mag[o..o + w], &mut orient[o..o + w]);
-        if sy == 1 {
-            gradient_row::<1>(&rows, mo, oo);
-        } else if sy == 2 {
-            gradient_row::<2>(&rows, mo, oo);
-        } else {
-            gradient_row::<0>(&rows, mo, oo);
-        }
+        row(&rows, y, h, &mut mag[o..o + w], &mut orient[o..o + w]);
     }
     Ok(())
+}
+
+/// Row `y` of [`magnitude_orientation`] for an image `h` rows high: `rows[k]` holds plane `k`'s
+/// rows `y − 1`, `y` and `y + 1` (clamped to the image), each `mag.len()` long.
+pub(crate) fn row(
+    rows: &[[&[u16]; 3]; 3],
+    y: usize,
+    h: usize,
+    mag: &mut [u16],
+    orient: &mut [u16],
+) {
+    // The factor that doubles a one-sided vertical difference (0 for a single row, where
+    // there is none).
+    if h == 1 {
+        gradient_row::<0>(rows, mag, orient);
+    } else if y == 0 || y == h - 1 {
+        gradient_row::<2>(rows, mag, orient);
+    } else {
+        gradient_row::<1>(rows, mag, orient);
+    }
 }
 
 /// The `n` interior columns of one plane's rows (above, at, below): the rows above and below

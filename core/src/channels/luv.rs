@@ -112,59 +112,10 @@ pub fn convert(
 }
 
 /// One row of [`convert`] (the output rows at least as long as `row`).
-fn convert_row(row: &[[u8; 3]], l: &mut [u16], u: &mut [u16], v: &mut [u16]) {
+pub(crate) fn convert_row(row: &[[u8; 3]], l: &mut [u16], u: &mut [u16], v: &mut [u16]) {
     for (((&px, l), u), v) in row.iter().zip(l).zip(u).zip(v) {
         (*l, *u, *v) = rgb_to_luv(px);
     }
-}
-
-/// [`convert`] and the 2x2 average of each plane ([`super::resample::half`]) in one pass: the
-/// three half-resolution planes (Q0.16, `(width/2) · (height/2)` each) go one after another
-/// into `half`, each row pair averaged as soon as it is converted. The same integers as the
-/// two stages.
-pub fn convert_half(
-    rgb: crate::ImageView<'_, [u8; 3]>,
-    l: &mut [u16],
-    u: &mut [u16],
-    v: &mut [u16],
-    half: &mut [u16],
-) -> Result<(), crate::Error> {
-    let (w, h) = (rgb.width(), rgb.height());
-    let (w2, h2) = super::resample::half_size(w, h);
-    let n2 = w2 * h2;
-    if n2 == 0 {
-        return Err(crate::Error::EmptyImage);
-    }
-    if half.len() < 3 * n2 {
-        return Err(crate::Error::BufferTooSmall {
-            needed: 3 * n2,
-            got: half.len(),
-        });
-    }
-    let n = w * h;
-    for plane in [&*l, &*u, &*v] {
-        if plane.len() < n {
-            return Err(crate::Error::BufferTooSmall {
-                needed: n,
-                got: plane.len(),
-            });
-        }
-    }
-    let (hl, rest) = half.split_at_mut(n2);
-    let (hu, hv) = rest.split_at_mut(n2);
-    for (y, row) in rgb.rows().enumerate() {
-        let o = y * w;
-        convert_row(row, &mut l[o..o + w], &mut u[o..o + w], &mut v[o..o + w]);
-        // The second row of a pair: average it with the first (an odd last row has none).
-        if y % 2 == 1 && y / 2 < h2 {
-            let (a, c) = (o - w, (y / 2) * w2);
-            for (p, out) in [(&*l, &mut *hl), (&*u, &mut *hu), (&*v, &mut *hv)] {
-                let (first, second) = (&p[a..o], &p[o..o + w]);
-                super::resample::half_row(first, second, &mut out[c..c + w2]);
-            }
-        }
-    }
-    Ok(())
 }
 
 #[cfg(test)]
@@ -209,40 +160,5 @@ mod tests {
         let mut v = [0u16; 6];
         convert(img, &mut l, &mut u, &mut v).unwrap();
         assert_eq!((l[5], u[5], v[5]), rgb_to_luv([10, 20, 30]));
-    }
-
-    /// The fused conversion and averaging against the two stages, on odd sizes.
-    #[test]
-    fn convert_half_matches_convert_then_half() {
-        const MAX: usize = 37 * 9;
-        let mut seed = 9u32;
-        for (w, h) in [(2, 2), (3, 5), (5, 3), (2, 9), (17, 4), (33, 7), (37, 9)] {
-            let mut px = [[0u8; 3]; MAX];
-            for p in px.iter_mut().take(w * h) {
-                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-                *p = [(seed >> 24) as u8, (seed >> 16) as u8, (seed >> 8) as u8];
-            }
-            let img = crate::ImageView::new(&px[..w * h], w, h).unwrap();
-            let (mut l, mut u, mut v) = ([0u16; MAX], [0u16; MAX], [0u16; MAX]);
-            let mut half = [0u16; 3 * MAX];
-            convert_half(img, &mut l, &mut u, &mut v, &mut half).unwrap();
-            let (mut l2, mut u2, mut v2) = ([0u16; MAX], [0u16; MAX], [0u16; MAX]);
-            convert(img, &mut l2, &mut u2, &mut v2).unwrap();
-            assert_eq!((l, u, v), (l2, u2, v2), "{w}x{h}");
-            let n2 = (w / 2) * (h / 2);
-            for (k, p) in [&l2, &u2, &v2].into_iter().enumerate() {
-                let mut want = [0u16; MAX];
-                let view = crate::ImageView::new(&p[..w * h], w, h).unwrap();
-                super::super::resample::half(view, &mut want).unwrap();
-                assert_eq!(half[k * n2..(k + 1) * n2], want[..n2], "{w}x{h} plane {k}");
-            }
-        }
-        let px = [[1u8, 2, 3]; 6];
-        let img = crate::ImageView::new(&px, 3, 2).unwrap();
-        let (mut l, mut u, mut v) = ([0u16; 6], [0u16; 6], [0u16; 6]);
-        assert!(convert_half(img, &mut l, &mut u, &mut v, &mut [0u16; 2]).is_err());
-        assert!(convert_half(img, &mut l, &mut u, &mut v[..5], &mut [0u16; 3]).is_err());
-        let row = crate::ImageView::new(&px[..3], 3, 1).unwrap();
-        assert!(convert_half(row, &mut l, &mut u, &mut v, &mut [0u16; 3]).is_err());
     }
 }

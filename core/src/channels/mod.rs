@@ -4,7 +4,11 @@
 //! Stages, each usable alone: [`luv`] (RGB to CIE-LUV), [`resample`] (2x2 area
 //! downsampling), [`gradient`] (magnitude, orientation, normalisation, orientation
 //! histograms) and the triangle filter [`crate::triangle`]. [`compute`] chains them into the
-//! 13 channels at half resolution and their two smoothed copies.
+//! 13 channels at half resolution and their two smoothed copies, fusing passes where a plane
+//! would otherwise be written and read back: the full-resolution LUV lives only in a ring of
+//! three rows (converted, averaged and differentiated as each row arrives), and the gradient
+//! normalisation runs together with the magnitude channel and the histograms. The results are
+//! the stages' integers exactly (tested against them one by one).
 //!
 //! Channel order and formats (all `u16`, planes of `(width/2) x (height/2)` one after another):
 //!
@@ -78,11 +82,16 @@ pub const fn output_len(width: usize, height: usize) -> usize {
 pub const fn work_len(width: usize, height: usize) -> usize {
     let n = width * height;
     let n2 = (width / 2) * (height / 2);
-    bytes_for::<u16>(3 * n) // LUV
+    let ring = if height < LUV_RING { height } else { LUV_RING };
+    bytes_for::<u16>(3 * ring * width) // the last rows of LUV
         + 3 * bytes_for::<u16>(n) // magnitude, orientation, smoothed magnitude
         + bytes_for::<u32>(triangle::scratch_len(width, SIM_RADIUS))
         + bytes_for::<u16>(CHANNELS * n2) // channels before smoothing
 }
+
+/// Rows of each LUV plane kept at full resolution (a ring): the gradient of a row needs the
+/// rows above and below it, so the full-resolution LUV planes are never stored whole.
+const LUV_RING: usize = 3;
 
 /// Scratch bytes [`compute`] needs for a `width` x `height` frame (outputs included).
 pub const fn scratch_len(width: usize, height: usize) -> usize {
@@ -124,7 +133,9 @@ pub fn compute_into<'a>(
     }
     let (n, n2) = (w * h, w2 * h2);
     let mut arena = Arena::new(work);
-    let luv: &mut [u16] = arena.take(3 * n)?;
+    // Rows per plane in the LUV ring (all of them below LUV_RING; row y is in slot y % LUV_RING).
+    let ring_rows = h.min(LUV_RING);
+    let ring: &mut [u16] = arena.take(3 * ring_rows * w)?;
     let mag: &mut [u16] = arena.take(n)?;
     let ori: &mut [u16] = arena.take(n)?;
     let sm: &mut [u16] = arena.take(n)?;
@@ -134,19 +145,49 @@ pub fn compute_into<'a>(
     let reg: &mut [u16] = outputs.take(CHANNELS * n2)?;
     let sim: &mut [u16] = outputs.take(CHANNELS * n2)?;
 
-    // Colour: LUV at full resolution, channels 0-2 at half, in one pass.
+    // Colour and scale-1 gradients in one pass: each row goes to LUV in a ring of the last
+    // three rows; a row pair gives a row of channels 0-2 (2x2 averages), and a row gives the
+    // gradient of the row above it once its lower neighbour is there.
     {
-        let (l, rest) = luv.split_at_mut(n);
-        let (u, v) = rest.split_at_mut(n);
-        luv::convert_half(rgb, l, u, v, &mut chns[..3 * n2])?;
+        let (colour, _) = chns.split_at_mut(3 * n2);
+        let gradient_row = |ring: &[u16], y: usize, mag: &mut [u16], ori: &mut [u16]| {
+            let slot = |plane: usize, yy: usize| {
+                let s = (plane * ring_rows + yy % LUV_RING) * w;
+                ring.get(s..s + w).unwrap_or(&[])
+            };
+            let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
+            let rows = [0, 1, 2].map(|k| [slot(k, ya), slot(k, y), slot(k, yb)]);
+            let o = y * w;
+            gradient::row(&rows, y, h, &mut mag[o..o + w], &mut ori[o..o + w]);
+        };
+        for (y, px) in rgb.rows().enumerate() {
+            let s = y % LUV_RING;
+            let (l, rest) = ring.split_at_mut(ring_rows * w);
+            let (u, v) = rest.split_at_mut(ring_rows * w);
+            let at = s * w..(s + 1) * w;
+            luv::convert_row(px, &mut l[at.clone()], &mut u[at.clone()], &mut v[at]);
+            // The second row of a pair: average it with the first (an odd last row has none).
+            if y % 2 == 1 && y / 2 < h2 {
+                let (first, second) = ((y - 1) % LUV_RING * w, s * w);
+                for (k, plane) in [&*l, &*u, &*v].into_iter().enumerate() {
+                    let out = (k * n2 + (y / 2) * w2)..(k * n2 + (y / 2 + 1) * w2);
+                    resample::half_row(
+                        &plane[first..first + w],
+                        &plane[second..second + w],
+                        &mut colour[out],
+                    );
+                }
+            }
+            if y >= 1 {
+                gradient_row(ring, y - 1, mag, ori);
+            }
+        }
+        gradient_row(ring, h - 1, mag, ori);
     }
 
-    // Scale 1: gradients of the full-resolution LUV, histograms over 2x2 cells; the
-    // normalisation, the magnitude channel and the histograms in one pass.
+    // Scale 1: the normalisation, the magnitude channel and the histograms (2x2 cells) in one
+    // pass.
     {
-        let planes = [0, 1, 2].map(|k| ImageView::new(&luv[k * n..(k + 1) * n], w, h));
-        let [p0, p1, p2] = planes;
-        gradient::magnitude_orientation([p0?, p1?, p2?], mag, ori)?;
         triangle::smooth(ImageView::new(mag, w, h)?, NORM_RADIUS, tmp, sm)?;
         let (_, rest) = chns.split_at_mut(3 * n2);
         let (m1, rest) = rest.split_at_mut(n2);
@@ -265,5 +306,105 @@ mod tests {
             compute_into(ImageView::new(&px, 2, 2).unwrap(), &mut scratch, &mut out).unwrap_err(),
             Error::BufferTooSmall { .. }
         ));
+    }
+
+    /// The stages one after another, as they were first chained (full-resolution LUV planes,
+    /// separate averaging, normalisation in place, histograms from the stored planes): the
+    /// oracle of the fused passes of [`compute_into`].
+    fn compute_by_stages(rgb: ImageView<'_, [u8; 3]>, reg: &mut [u16], sim: &mut [u16]) {
+        const N: usize = STAGE_MAX;
+        let (w, h) = (rgb.width(), rgb.height());
+        let (w2, h2) = (w / 2, h / 2);
+        let (n, n2) = (w * h, w2 * h2);
+        let (mut l, mut u, mut v) = ([0u16; N], [0u16; N], [0u16; N]);
+        luv::convert(rgb, &mut l, &mut u, &mut v).unwrap();
+        let mut chns = [0u16; CHANNELS * N / 4];
+        for (k, p) in [&l, &u, &v].into_iter().enumerate() {
+            let plane = ImageView::new(&p[..n], w, h).unwrap();
+            resample::half(plane, &mut chns[k * n2..(k + 1) * n2]).unwrap();
+        }
+        let mut tmp = [0u32; 13 * 64];
+        let (mut mag, mut ori, mut sm) = ([0u16; N], [0u16; N], [0u16; N]);
+        let planes = [&l, &u, &v].map(|p| ImageView::new(&p[..n], w, h).unwrap());
+        gradient::magnitude_orientation(planes, &mut mag, &mut ori).unwrap();
+        triangle::smooth(
+            ImageView::new(&mag[..n], w, h).unwrap(),
+            4,
+            &mut tmp,
+            &mut sm,
+        )
+        .unwrap();
+        gradient::normalise(&mut mag[..n], &sm[..n]).unwrap();
+        let magv = ImageView::new(&mag[..n], w, h).unwrap();
+        resample::half(magv, &mut chns[3 * n2..4 * n2]).unwrap();
+        let oriv = ImageView::new(&ori[..n], w, h).unwrap();
+        gradient::histogram(magv, oriv, 2, &mut chns[4 * n2..8 * n2]).unwrap();
+        let (colour, rest) = chns.split_at_mut(3 * n2);
+        let planes =
+            [0, 1, 2].map(|k| ImageView::new(&colour[k * n2..(k + 1) * n2], w2, h2).unwrap());
+        let (mut mag2, mut ori2, mut sm2) = ([0u16; N], [0u16; N], [0u16; N]);
+        gradient::magnitude_orientation(planes, &mut mag2, &mut ori2).unwrap();
+        let m2v = ImageView::new(&mag2[..n2], w2, h2).unwrap();
+        triangle::smooth(m2v, 4, &mut tmp, &mut sm2).unwrap();
+        gradient::normalise(&mut mag2[..n2], &sm2[..n2]).unwrap();
+        rest[5 * n2..6 * n2].copy_from_slice(&mag2[..n2]);
+        let m2v = ImageView::new(&mag2[..n2], w2, h2).unwrap();
+        let o2v = ImageView::new(&ori2[..n2], w2, h2).unwrap();
+        gradient::histogram(m2v, o2v, 1, &mut rest[6 * n2..10 * n2]).unwrap();
+        for k in 0..CHANNELS {
+            let plane = ImageView::new(&chns[k * n2..(k + 1) * n2], w2, h2).unwrap();
+            triangle::smooth(plane, 1, &mut tmp, &mut reg[k * n2..(k + 1) * n2]).unwrap();
+            triangle::smooth(plane, 4, &mut tmp, &mut sim[k * n2..(k + 1) * n2]).unwrap();
+        }
+    }
+
+    /// Largest image of [`fused_passes_match_the_stages`].
+    const STAGE_MAX: usize = 64 * 12;
+
+    /// [`compute_into`]'s fused passes (LUV rows in a ring, averaging and gradients as rows
+    /// arrive, normalisation with the histograms) against the stages one by one, on random
+    /// images of odd sizes (2x2, 3x5, widths around the vector widths) and textures (noise,
+    /// a few grey levels with ties and flat areas, saturated colours).
+    #[test]
+    fn fused_passes_match_the_stages() {
+        let mut s = 77u32;
+        let shapes = [
+            (2, 2),
+            (3, 5),
+            (5, 3),
+            (2, 7),
+            (9, 2),
+            (4, 4),
+            (17, 9),
+            (33, 6),
+            (31, 11),
+            (64, 12),
+            (63, 3),
+        ];
+        for (w, h) in shapes {
+            for texture in 0..3 {
+                let mut px = [[0u8; 3]; STAGE_MAX];
+                for p in px.iter_mut().take(w * h) {
+                    s = s.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                    let b = s.to_le_bytes();
+                    *p = match texture {
+                        0 => [b[1], b[2], b[3]],
+                        1 => [b[3] & 0xC0; 3],
+                        _ => [255 * (b[3] >> 7), 0, 255 * (b[2] >> 7)],
+                    };
+                }
+                let img = ImageView::new(&px[..w * h], w, h).unwrap();
+                let mut work = [0u8; 64 * 1024];
+                let mut out = [0u8; 16 * 1024];
+                assert!(work_len(w, h) <= work.len() && output_len(w, h) <= out.len());
+                let c = compute_into(img, &mut work, &mut out).unwrap();
+                let n2 = (w / 2) * (h / 2);
+                let mut reg = [0u16; CHANNELS * STAGE_MAX / 4];
+                let mut sim = [0u16; CHANNELS * STAGE_MAX / 4];
+                compute_by_stages(img, &mut reg, &mut sim);
+                assert_eq!(c.reg, &reg[..CHANNELS * n2], "{w}x{h} texture {texture}");
+                assert_eq!(c.sim, &sim[..CHANNELS * n2], "{w}x{h} texture {texture}");
+            }
+        }
     }
 }
