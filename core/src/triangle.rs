@@ -97,14 +97,23 @@ fn horizontal_row<const R: usize>(row: &[u16], out: &mut [u32]) {
         }
         return;
     }
-    for (x, o) in out.iter_mut().enumerate().take(R) {
-        *o = clamped(x);
+    // The R columns at each border: the unrolled kernel over a short copy of the row's end
+    // with the border replicated (`edge[i]` is the row at `i − R` or `w − 2R + i`, clamped).
+    let mut edge = [0u16; 3 * MAX_UNROLLED];
+    let edge = &mut edge[..3 * R];
+    for (i, e) in edge.iter_mut().enumerate() {
+        *e = row[i.saturating_sub(R)];
     }
+    interior::<R>(edge, &mut out[..R]);
+    for (i, e) in edge.iter_mut().enumerate() {
+        *e = row[(w - 2 * R + i).min(w - 1)];
+    }
+    interior::<R>(edge, &mut out[w - R..]);
     interior::<R>(row, &mut out[R..w - R]);
-    for (x, o) in out.iter_mut().enumerate().skip(w - R) {
-        *o = clamped(x);
-    }
 }
+
+/// The largest radius with an unrolled kernel.
+const MAX_UNROLLED: usize = 4;
 
 /// The unclamped taps of a row: `out[x]` (x < w − 2R) is the kernel at `row[x..=x + 2R]`;
 /// for R = 1 and 4 as lock-step iterators over the shifted rows (no per-element bounds
