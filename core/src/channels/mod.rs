@@ -84,10 +84,21 @@ pub const fn work_len(width: usize, height: usize) -> usize {
     let n2 = (width / 2) * (height / 2);
     let ring = if height < LUV_RING { height } else { LUV_RING };
     bytes_for::<u16>(3 * ring * width) // the last rows of LUV
-        + 3 * bytes_for::<u16>(n) // magnitude, orientation, smoothed magnitude
+        + 2 * bytes_for::<u16>(n) // magnitude, orientation
         + bytes_for::<u32>(triangle::scratch_len(width, SIM_RADIUS))
-        + bytes_for::<u16>(CHANNELS * n2) // channels before smoothing
+        + bytes_for::<u16>(channels_len(n, n2)) // channels before smoothing
 }
+
+/// Elements of the channels' working area: the 13 planes, and room for the smoothed magnitude
+/// of scale 1 in planes 8-12 (free until scale 2), more only where `n` exceeds them (odd
+/// sizes).
+const fn channels_len(n: usize, n2: usize) -> usize {
+    let tail = (CHANNELS - SCALE2_FIRST) * n2;
+    SCALE2_FIRST * n2 + if n > tail { n } else { tail }
+}
+
+/// The first channel of scale 2 (its magnitude).
+const SCALE2_FIRST: usize = 8;
 
 /// Rows of each LUV plane kept at full resolution (a ring): the gradient of a row needs the
 /// rows above and below it, so the full-resolution LUV planes are never stored whole.
@@ -138,9 +149,9 @@ pub fn compute_into<'a>(
     let ring: &mut [u16] = arena.take(3 * ring_rows * w)?;
     let mag: &mut [u16] = arena.take(n)?;
     let ori: &mut [u16] = arena.take(n)?;
-    let sm: &mut [u16] = arena.take(n)?;
     let tmp: &mut [u32] = arena.take(triangle::scratch_len(w, SIM_RADIUS))?;
-    let chns: &mut [u16] = arena.take(CHANNELS * n2)?;
+    let area: &mut [u16] = arena.take(channels_len(n, n2))?;
+    let chns_len = CHANNELS * n2;
     let mut outputs = Arena::new(out);
     let reg: &mut [u16] = outputs.take(CHANNELS * n2)?;
     let sim: &mut [u16] = outputs.take(CHANNELS * n2)?;
@@ -149,7 +160,7 @@ pub fn compute_into<'a>(
     // three rows; a row pair gives a row of channels 0-2 (2x2 averages), and a row gives the
     // gradient of the row above it once its lower neighbour is there.
     {
-        let (colour, _) = chns.split_at_mut(3 * n2);
+        let (colour, _) = area.split_at_mut(3 * n2);
         let gradient_row = |ring: &[u16], y: usize, mag: &mut [u16], ori: &mut [u16]| {
             let slot = |plane: usize, yy: usize| {
                 let s = (plane * ring_rows + yy % LUV_RING) * w;
@@ -187,9 +198,12 @@ pub fn compute_into<'a>(
 
     // Scale 1: the normalisation, the magnitude channel and the histograms (2x2 cells) in one
     // pass.
+    // The smoothed magnitude lives where scale 2's channels go later.
     {
+        let (scale1, rest) = area.split_at_mut(SCALE2_FIRST * n2);
+        let sm = &mut rest[..n];
         triangle::smooth(ImageView::new(mag, w, h)?, NORM_RADIUS, tmp, sm)?;
-        let (_, rest) = chns.split_at_mut(3 * n2);
+        let (_, rest) = scale1.split_at_mut(3 * n2);
         let (m1, rest) = rest.split_at_mut(n2);
         gradient::normalised_channels(
             ImageView::new(mag, w, h)?,
@@ -202,11 +216,13 @@ pub fn compute_into<'a>(
     }
 
     // Scale 2: gradients of the half-resolution LUV (channels 0-2), 1x1 cells.
+    // Its magnitude and smoothed magnitude share the magnitude plane (n ≥ 4 · n2).
     {
-        let (colour, rest) = chns.split_at_mut(3 * n2);
+        let (colour, rest) = area.split_at_mut(3 * n2);
         let planes = [0, 1, 2].map(|k| ImageView::new(&colour[k * n2..(k + 1) * n2], w2, h2));
         let [p0, p1, p2] = planes;
-        let (mag2, ori2, sm2) = (&mut mag[..n2], &mut ori[..n2], &mut sm[..n2]);
+        let (mag2, rest_of_mag) = mag.split_at_mut(n2);
+        let (ori2, sm2) = (&mut ori[..n2], &mut rest_of_mag[..n2]);
         gradient::magnitude_orientation([p0?, p1?, p2?], mag2, ori2)?;
         triangle::smooth(ImageView::new(mag2, w2, h2)?, NORM_RADIUS, tmp, sm2)?;
         let (_, rest) = rest.split_at_mut(5 * n2);
@@ -222,6 +238,7 @@ pub fn compute_into<'a>(
     }
 
     // The two smoothed copies.
+    let chns = &area[..chns_len];
     for k in 0..CHANNELS {
         let plane = ImageView::new(&chns[k * n2..(k + 1) * n2], w2, h2)?;
         triangle::smooth(plane, REG_RADIUS, tmp, &mut reg[k * n2..(k + 1) * n2])?;
