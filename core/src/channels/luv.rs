@@ -42,6 +42,7 @@ const fn q24_to_q16(x: i64) -> i64 {
 }
 
 /// One pixel: (L, u, v) in Q0.16.
+#[inline]
 pub fn rgb_to_luv(rgb: [u8; 3]) -> (u16, u16, u16) {
     let [r, g, b] = rgb.map(u32::from);
     let x = M_X[0] * r + M_X[1] * g + M_X[2] * b;
@@ -65,9 +66,11 @@ pub fn rgb_to_luv(rgb: [u8; 3]) -> (u16, u16, u16) {
     let (ux, vy) = if d == 0 {
         (0, 0)
     } else {
+        // Non-negative operands: an unsigned division (the same quotients).
+        let (ud, h) = (d as u64, (d / 2) as u64);
         (
-            (l * 52 * i64::from(x) + d / 2) / d,
-            (l * 117 * i64::from(y) + d / 2) / d,
+            (((l * 52 * i64::from(x)) as u64 + h) / ud) as i64,
+            (((l * 117 * i64::from(y)) as u64 + h) / ud) as i64,
         )
     };
     let u = ux - ((l * U_WHITE + (1 << 23)) >> 24) + U_OFFSET;
@@ -103,15 +106,16 @@ pub fn convert(
     let w = rgb.width();
     for (y, row) in rgb.rows().enumerate() {
         let o = y * w;
-        let (lr, ur, vr) = (&mut l[o..o + w], &mut u[o..o + w], &mut v[o..o + w]);
-        for (i, &px) in row.iter().enumerate() {
-            let (a, b, c) = rgb_to_luv(px);
-            lr[i] = a;
-            ur[i] = b;
-            vr[i] = c;
-        }
+        convert_row(row, &mut l[o..o + w], &mut u[o..o + w], &mut v[o..o + w]);
     }
     Ok(())
+}
+
+/// One row of [`convert`] (the output rows at least as long as `row`).
+pub(crate) fn convert_row(row: &[[u8; 3]], l: &mut [u16], u: &mut [u16], v: &mut [u16]) {
+    for (((&px, l), u), v) in row.iter().zip(l).zip(u).zip(v) {
+        (*l, *u, *v) = rgb_to_luv(px);
+    }
 }
 
 #[cfg(test)]
