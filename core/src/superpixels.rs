@@ -517,9 +517,6 @@ fn sweeps<C: Colour, const MARKED: bool>(
                     break;
                 };
                 from = x + 1;
-                if x >= w {
-                    break;
-                }
                 let i = y * w + x;
                 let s = lab[i];
                 // Neighbours up, left, right, down: label (this pixel's own outside the
