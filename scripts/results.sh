@@ -8,7 +8,8 @@
 #              ultrametric contour map, every layer at the frame's scale), the baseline (one layer, plain fused
 #              edges, no superpixels or occlusion classifier, same Edge Boxes and regressor),
 #              and the variants (farthest layer upscaled, release fusion, no UCM, nearest layer
-#              at half scale: the shipped models/tod-default.todm),
+#              at half scale, and that with the per-layer size prior: the shipped
+#              models/tod-default.todm),
 #              all with the edge forest of $EDGES
 #   runs:      tod detect (fixed point) on the test split, Ours@4 also with --float, the
 #              real road frame, tod eval, tod results-table, tod bench
@@ -76,12 +77,14 @@ train ours4-up --layers 4 --shifts 0,0,0,1 --ucm
 train ours4-release --layers 4 --fusion release --ucm
 train ours4-noucm --layers 4
 train ours4-half --layers 4 --shifts -1,0,0,0 --ucm
+train ours4-lp --layers 4 --shifts -1,0,0,0 --ucm --layer-prior
 for k in 1 2 3 4; do evaluate "ours$k" "ours$k"; done
 evaluate baseline baseline
 evaluate ours4-up ours4-up
 evaluate ours4-release ours4-release
 evaluate ours4-noucm ours4-noucm
 evaluate ours4-half ours4-half
+evaluate ours4-lp ours4-lp
 evaluate ours4-float ours4 --float
 evaluate ours4-proposals ours4 --boxes proposals
 evaluate baseline-proposals baseline --boxes proposals
@@ -90,6 +93,7 @@ if [ -f "$REAL" ] && { [ $REUSE = 0 ] || [ ! -d "$OUT/real" ]; }; then
 fi
 RAYON_NUM_THREADS=1 $tod bench --model "$OUT/ours4.todm" --runs 2 | tee "$OUT/bench.txt"
 RAYON_NUM_THREADS=1 $tod bench --model "$OUT/ours4-half.todm" --runs 2 | tee "$OUT/bench-half.txt"
+RAYON_NUM_THREADS=1 $tod bench --model "$OUT/ours4-lp.todm" --runs 2 | tee "$OUT/bench-lp.txt"
 
 runs=()
 for k in 1 2 3 4; do runs+=(--run "Ours@$k=$OUT/eval-ours$k"); done
@@ -104,6 +108,7 @@ $tod results-table --run "Ours@4=$OUT/eval-ours4" \
   --run "Ours@4, release fusion (--fusion release)=$OUT/eval-ours4-release" \
   --run "Ours@4, U from the boundary's fused strength (no --ucm)=$OUT/eval-ours4-noucm" \
   --run "Ours@4, nearest layer at half scale (--shifts -1,0,0,0)=$OUT/eval-ours4-half" \
+  --run "Ours@4, nearest layer at half scale, per-layer size prior (--shifts -1,0,0,0 --layer-prior)=$OUT/eval-ours4-lp" \
   --out "$OUT/variant-tables.md" --force
 
 cp "$OUT/eval-ours4/roc.png" docs/results-roc-ours4.png
@@ -129,9 +134,9 @@ fi
   fi
   echo "(configs/synth-default.toml), seed $SEED, $TRAIN training and $TEST test frames at"
   echo "2048x1024; test scenes never appear in training. Edge forest: \`$EDGES\`."
-  if cmp -s "$OUT/ours4-half.todm" models/tod-default.todm; then
+  if cmp -s "$OUT/ours4-lp.todm" models/tod-default.todm; then
     echo "The shipped \`models/tod-default.todm\` is byte-identical to the bundle trained here as"
-    echo "\"Ours@4, nearest layer at half scale\"."
+    echo "\"Ours@4, nearest layer at half scale, per-layer size prior\"."
   else
     echo "The shipped \`models/tod-default.todm\` differs from every bundle trained here."
   fi
@@ -140,7 +145,7 @@ fi
   echo
   cat "$OUT/tables.md"
   echo
-  echo "## Variants of Ours@4: the farthest layer upscaled x2, the release's fusion, no UCM, R_1 at half scale"
+  echo "## Variants of Ours@4: the farthest layer upscaled x2, the release's fusion, no UCM, R_1 at half scale (with and without the per-layer size prior)"
   echo
   cat "$OUT/variant-tables.md"
   echo
@@ -164,11 +169,17 @@ fi
   cat "$OUT/bench.txt"
   echo '```'
   echo
-  echo "The variant with the nearest layer at half scale (\`--shifts -1,0,0,0\`, the shipped"
-  echo "\`models/tod-default.todm\`), same frame:"
+  echo "The variant with the nearest layer at half scale (\`--shifts -1,0,0,0\`), same frame:"
   echo
   echo '```'
   grep -E "^(shared|L1 |frame |scratch|held|stage region)" "$OUT/bench-half.txt"
+  echo '```'
+  echo
+  echo "That variant with the per-layer size prior (\`--shifts -1,0,0,0 --layer-prior\`, the"
+  echo "shipped \`models/tod-default.todm\`), same frame:"
+  echo
+  echo '```'
+  cat "$OUT/bench-lp.txt"
   echo '```'
   echo
   echo "## Training layers and times"
@@ -176,6 +187,7 @@ fi
   echo '```'
   for k in 1 2 3 4; do echo "Ours@$k:"; grep -E "layer|trained|classifier" "$OUT/ours$k.train.txt"; done
   echo "Ours@4, nearest layer at half scale:"; grep -E "layer|trained|classifier" "$OUT/ours4-half.train.txt"
+  echo "Ours@4, nearest layer at half scale, per-layer size prior:"; grep -E "layer|trained|classifier" "$OUT/ours4-lp.train.txt"
   cat "$OUT/times.txt"
   echo '```'
   echo

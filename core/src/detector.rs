@@ -74,10 +74,18 @@ impl<'a> Models<'a> {
             Err(ModelError::MissingSection { .. }) => Ok(false),
             Err(e) => Err(e),
         };
+        let config = PipelineConfig::from_bundle(&b)?;
+        let prior = SizePrior::from_bundle(&b)?;
+        if prior.layer_limits() != 0 && prior.layer_limits() != config.layers().len() {
+            return Err(ModelError::Malformed {
+                tag: crate::proposals::PRIOR_TAG,
+                what: "layer limit count differs from the bundle's layer count",
+            });
+        }
         Ok(Self {
-            config: PipelineConfig::from_bundle(&b)?,
+            config,
             edges: EdgeForestModel::from_bundle(&b)?,
-            prior: SizePrior::from_bundle(&b)?,
+            prior,
             occlusion: if optional(occlusion::TAG)? {
                 Some(OcclusionModel::from_bundle(&b)?)
             } else {
@@ -726,7 +734,7 @@ impl Run<'_, '_> {
             occ,
             orient,
             &layer,
-            Some(&self.models.prior),
+            Some(&self.models.prior.for_layer(k)),
             self.stage,
             self.props,
         )?;

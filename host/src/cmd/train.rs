@@ -47,6 +47,11 @@ pub struct Args {
     /// the bundle (CONF flags bit 1), so `tod detect` uses it too.
     #[arg(long)]
     pub ucm: bool,
+    /// Each layer's proposal search keeps to the centre rows and sizes of its own cluster's
+    /// training obstacles (widened; per-layer limits in the size prior, SPRI version 2)
+    /// instead of every size its region's rows admit: fewer windows, far less search time.
+    #[arg(long)]
+    pub layer_prior: bool,
     /// Trees of the regression forest.
     #[arg(long)]
     pub trees: Option<usize>,
@@ -79,6 +84,7 @@ pub fn run(args: Args) -> Result<()> {
         shifts: args.shifts.clone(),
         plain_edges: args.plain_edges,
         ucm_contours: args.ucm,
+        layer_prior: args.layer_prior,
         limit: args.limit,
         ..TrainParams::default()
     };
@@ -107,9 +113,21 @@ pub fn run(args: Args) -> Result<()> {
         args.out.display(),
         bytes.len()
     );
+    let prior = tod_core::bundle::Bundle::parse(&bytes)
+        .ok()
+        .and_then(|b| tod_core::proposals::SizePrior::from_bundle(&b).ok());
     for (k, l) in summary.layers.iter().enumerate() {
+        let limit = prior
+            .and_then(|p| p.layer_limit(k))
+            .map(|b| {
+                format!(
+                    "; searches centre rows {}..{}, h {}-{}, w {}-{}",
+                    b.row_lo, b.row_hi, b.h_lo, b.h_hi, b.w_lo, b.w_hi
+                )
+            })
+            .unwrap_or_default();
         println!(
-            "  layer {}: x {} y {} w {} h {} shift {}",
+            "  layer {}: x {} y {} w {} h {} shift {}{limit}",
             k + 1,
             l.rect.x,
             l.rect.y,

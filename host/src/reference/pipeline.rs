@@ -552,7 +552,7 @@ impl Run<'_> {
                 &orient.v,
                 (ww, wh),
                 &l.frame,
-                Some(&self.models.prior),
+                Some(&self.models.prior.for_layer(k)),
                 self.cfg.proposals_per_layer,
             );
             for b in &l.proposals {

@@ -55,6 +55,13 @@ pub struct TrainParams {
     pub forest: regressor::ForestParams,
     /// Row bands of the size prior.
     pub prior_bands: usize,
+    /// Per-layer limits in the size prior (SPRI version 2): each layer searches only the
+    /// centre rows and sizes of its own cluster's obstacles, widened.
+    pub layer_prior: bool,
+    /// Rows added above and below each layer limit's centre rows (frame pixels; 48, as the
+    /// layer regions' margin: 96 measured no better on validation frames and gave back most
+    /// of the time saved, `docs/results-notes.md`).
+    pub layer_prior_margin: u32,
     /// Which proposals become regressor samples.
     pub samples: regressor::SampleParams,
     /// Camera height in metres (the synthetic and Lost and Found rigs: 1.2 m).
@@ -78,6 +85,8 @@ impl Default for TrainParams {
             ridge_gamma: 1.0,
             forest: regressor::ForestParams::default(),
             prior_bands: 3,
+            layer_prior: false,
+            layer_prior_margin: 48,
             samples: regressor::SampleParams::default(),
             camera_height_m: 1.2,
             focal_px_at_2048: 2260.0,
@@ -241,7 +250,15 @@ pub fn train(
     conf_bytes.truncate(n);
     let sized: Vec<(Rect, usize)> = boxes.iter().map(|&b| (b, h as usize)).collect();
     let bands = size_prior::learn(&sized, params.prior_bands, size_prior::RELEASE_MARGIN);
-    let prior_bytes = size_prior::encode(&bands);
+    let limits = params.layer_prior.then(|| {
+        size_prior::layer_limits(
+            &boxes,
+            &learned.assignment,
+            learned.frames.len(),
+            params.layer_prior_margin,
+        )
+    });
+    let prior_bytes = size_prior::encode_with_limits(&bands, limits.as_deref());
 
     let mut writer = BundleWriter::new();
     writer.section(tod_core::config::TAG, conf_bytes.clone())?;

@@ -10,7 +10,7 @@
 //! The release compares with strict inequalities; the core's ranges are closed, which admits
 //! one more pixel at each end. A band without obstacles is left out.
 
-use tod_core::proposals::prior::{encode_into, BAND_LEN, MAX_BANDS, PRIOR_HEADER_LEN};
+use tod_core::proposals::prior::{encode_with_limits_into, BAND_LEN, MAX_BANDS, PRIOR_HEADER_LEN};
 use tod_core::proposals::SizeBand;
 use tod_core::Rect;
 
@@ -73,10 +73,81 @@ pub fn learn(boxes: &[(Rect, usize)], bands: usize, margin: u32) -> Vec<SizeBand
     out
 }
 
-/// The `SPRI` section bytes of `bands` (`docs/model-format.md`).
+/// How far a layer limit's size ranges reach beyond its cluster's obstacles: heights and
+/// widths from half the smallest to twice the largest, areas from a quarter to four times.
+/// A cluster holds few obstacles (a tenth of them, for the nearest); the factor leaves room
+/// for the same distance's other objects.
+pub const LIMIT_SIZE_FACTOR: u64 = 2;
+
+/// One limit per layer (near to far; spec §5 with §1's clusters): layer `k`'s centre rows span
+/// its cluster's obstacles' centre rows, `margin` rows more on either side, and its sizes
+/// span theirs widened by [`LIMIT_SIZE_FACTOR`]. `assignment` gives each box's cluster
+/// (0 = nearest), as `layers::learn` returns it. A layer whose cluster is empty gets no
+/// restriction (never, for learned layers: empty clusters are dropped).
+pub fn layer_limits(
+    boxes: &[Rect],
+    assignment: &[usize],
+    layers: usize,
+    margin: u32,
+) -> Vec<SizeBand> {
+    let f = LIMIT_SIZE_FACTOR;
+    let sat16 = |v: u64| v.min(u64::from(u16::MAX)) as u16;
+    let sat32 = |v: u64| v.min(u64::from(u32::MAX)) as u32;
+    (0..layers)
+        .map(|k| {
+            let inside: Vec<&Rect> = boxes
+                .iter()
+                .zip(assignment)
+                .filter(|(_, &a)| a == k)
+                .map(|(r, _)| r)
+                .collect();
+            let range = |g: &dyn Fn(&Rect) -> u64| {
+                let lo = inside.iter().map(|r| g(r)).min();
+                let hi = inside.iter().map(|r| g(r)).max();
+                lo.zip(hi)
+            };
+            let centre = |r: &Rect| u64::from(r.y) + u64::from(r.h / 2);
+            match (
+                range(&centre),
+                range(&|r| u64::from(r.h)),
+                range(&|r| u64::from(r.w)),
+                range(&|r| r.area()),
+            ) {
+                (Some(rows), Some(hs), Some(ws), Some(areas)) => SizeBand {
+                    row_lo: sat16(rows.0.saturating_sub(u64::from(margin))),
+                    row_hi: sat16(rows.1 + u64::from(margin) + 1),
+                    h_lo: sat16((hs.0 / f).max(1)),
+                    h_hi: sat16(hs.1 * f),
+                    w_lo: sat16((ws.0 / f).max(1)),
+                    w_hi: sat16(ws.1 * f),
+                    area_lo: sat32((areas.0 / (f * f)).max(1)),
+                    area_hi: sat32(areas.1 * f * f),
+                },
+                _ => SizeBand {
+                    row_lo: 0,
+                    row_hi: u16::MAX,
+                    h_lo: 1,
+                    h_hi: u16::MAX,
+                    w_lo: 1,
+                    w_hi: u16::MAX,
+                    area_lo: 1,
+                    area_hi: u32::MAX,
+                },
+            }
+        })
+        .collect()
+}
+
+/// The `SPRI` section bytes of `bands` (`docs/model-format.md`), version 1.
 pub fn encode(bands: &[SizeBand]) -> Vec<u8> {
-    let mut v = vec![0u8; PRIOR_HEADER_LEN + bands.len() * BAND_LEN];
-    let n = encode_into(bands, &mut v).unwrap_or(0);
+    encode_with_limits(bands, None)
+}
+
+/// The `SPRI` section bytes of `bands` and, when given, the per-layer `limits` (version 2).
+pub fn encode_with_limits(bands: &[SizeBand], limits: Option<&[SizeBand]>) -> Vec<u8> {
+    let n = limits.map_or(0, |l| 4 + l.len() * BAND_LEN);
+    let mut v = vec![0u8; PRIOR_HEADER_LEN + bands.len() * BAND_LEN + n];
+    let n = encode_with_limits_into(bands, limits, &mut v).unwrap_or(0);
     v.truncate(n);
     v
 }
@@ -133,5 +204,60 @@ mod tests {
         }
         assert!(!prior.admits(Rect::new(0, 95, 100, 10)));
         assert!(learn(&[], 3, 20).is_empty());
+    }
+
+    #[test]
+    fn layer_limits_follow_each_cluster() {
+        // Cluster 0 (near): centre rows 300 and 340; cluster 1 (far): rows 110 and 130.
+        let boxes = [
+            Rect::new(0, 280, 30, 40),
+            Rect::new(0, 110, 6, 4),
+            Rect::new(0, 320, 50, 40),
+            Rect::new(0, 126, 10, 8),
+        ];
+        let assignment = [0, 1, 0, 1];
+        let limits = layer_limits(&boxes, &assignment, 2, 10);
+        assert_eq!(
+            limits,
+            vec![
+                SizeBand {
+                    row_lo: 290,
+                    row_hi: 351,
+                    h_lo: 20,
+                    h_hi: 80,
+                    w_lo: 15,
+                    w_hi: 100,
+                    area_lo: 300,
+                    area_hi: 8000,
+                },
+                SizeBand {
+                    row_lo: 102,
+                    row_hi: 141,
+                    h_lo: 2,
+                    h_hi: 16,
+                    w_lo: 3,
+                    w_hi: 20,
+                    area_lo: 6,
+                    area_hi: 320,
+                },
+            ]
+        );
+        // Through a version-2 section: every training box is admitted by its own layer, and
+        // the near layer no longer searches the far boxes' rows.
+        let bands = learn(&boxes.iter().map(|&b| (b, 400)).collect::<Vec<_>>(), 1, 0);
+        let mut w = BundleWriter::new();
+        w.section(PRIOR_TAG, encode_with_limits(&bands, Some(&limits)))
+            .unwrap();
+        let bytes = w.finish().unwrap();
+        let bundle = Bundle::parse(&bytes).unwrap();
+        let prior = SizePrior::from_bundle(&bundle).unwrap();
+        assert_eq!(prior.layer_limits(), 2);
+        for (r, &k) in boxes.iter().zip(&assignment) {
+            assert!(prior.for_layer(k).admits(*r), "{r:?}");
+            assert!(!prior.for_layer(1 - k).admits(*r), "{r:?}");
+        }
+        // An empty cluster restricts nothing.
+        let open = layer_limits(&boxes, &assignment, 3, 10)[2];
+        assert!((open.row_lo, open.h_lo, open.area_hi) == (0, 1, u32::MAX));
     }
 }
