@@ -485,9 +485,18 @@ impl Scorer<'_> {
             return Some(0);
         }
         let den = u128::from(self.den(b));
-        // The score exceeds `floor` only if numerator · 2^16 ≥ (floor + 1) · den.
+        // The score exceeds `floor` only if numerator · 2^16 ≥ (floor + 1) · den, i.e. the
+        // numerator `ub − sub` is at least `q = ⌈(floor + 1) · den / 2^16⌉`: the box is
+        // hopeless as soon as `sub > ub − q` (`sub` only grows), and from the start when
+        // `ub < q`.
         let need = (u128::from(floor) + 1) * den;
-        let hopeless = |sub: u64| u128::from(ub.saturating_sub(sub)) << 16 < need;
+        let Some(lim) = u64::try_from(need.div_ceil(1 << 16))
+            .ok()
+            .and_then(|q| ub.checked_sub(q))
+        else {
+            return None;
+        };
+        let hopeless = |sub: u64| sub > lim;
         self.next_tick();
         let (mut head, mut len, mut sub) = (0usize, 0usize, 0u64);
         // Groups with a pixel on the outer ring of the box: the first pixel of each side, then
@@ -501,6 +510,9 @@ impl Scorer<'_> {
             if g != 0 {
                 let a = self.anchored(g, b);
                 self.reach(g, 65536, a, head, &mut len, &mut sub);
+                if hopeless(sub) {
+                    return None;
+                }
             }
             while x < x1 {
                 x = self.nr.get(row + x + 1).copied().unwrap_or(u32::MAX) as usize;
@@ -510,6 +522,9 @@ impl Scorer<'_> {
                 let g = self.lab.get(row + x).copied().unwrap_or(0) as usize;
                 let a = self.anchored(g, b);
                 self.reach(g, 65536, a, head, &mut len, &mut sub);
+                if hopeless(sub) {
+                    return None;
+                }
             }
             if y1 == y0 {
                 break;
@@ -522,6 +537,9 @@ impl Scorer<'_> {
                 if g != 0 {
                     let a = self.anchored(g, b);
                     self.reach(g, 65536, a, head, &mut len, &mut sub);
+                    if hopeless(sub) {
+                        return None;
+                    }
                 }
                 while y + 1 < y1 {
                     y = self.nd.get(x * self.h + y + 1).copied().unwrap_or(u32::MAX) as usize;
@@ -531,6 +549,9 @@ impl Scorer<'_> {
                     let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
                     let a = self.anchored(g, b);
                     self.reach(g, 65536, a, head, &mut len, &mut sub);
+                    if hopeless(sub) {
+                        return None;
+                    }
                 }
                 if x1 == x0 {
                     break;
