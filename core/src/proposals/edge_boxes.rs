@@ -490,12 +490,9 @@ impl Scorer<'_> {
         // hopeless as soon as `sub > ub − q` (`sub` only grows), and from the start when
         // `ub < q`.
         let need = (u128::from(floor) + 1) * den;
-        let Some(lim) = u64::try_from(need.div_ceil(1 << 16))
+        let lim = u64::try_from(need.div_ceil(1 << 16))
             .ok()
-            .and_then(|q| ub.checked_sub(q))
-        else {
-            return None;
-        };
+            .and_then(|q| ub.checked_sub(q))?;
         let hopeless = |sub: u64| sub > lim;
         self.next_tick();
         let (mut head, mut len, mut sub) = (0usize, 0usize, 0u64);
