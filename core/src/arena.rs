@@ -40,6 +40,23 @@ impl<'a> Arena<'a> {
 
     /// `n` zeroed elements of `T`, aligned, or `BufferTooSmall` (with the bytes still needed).
     pub fn take<T: Pod>(&mut self, n: usize) -> Result<&'a mut [T], Error> {
+        let head = self.carve::<T>(n)?;
+        head.fill(0);
+        Self::cast(head)
+    }
+
+    /// As [`Arena::take`] without the zeroing: the elements hold whatever the bytes held
+    /// (earlier stages' data, or the caller's fill). For buffers the caller writes in full
+    /// before reading any of it, or hands on as scratch to a stage that carves it with
+    /// [`Arena::take`]; `host/tests/scratch_contents.rs` checks that the detector's results do
+    /// not depend on the scratch's contents.
+    pub fn take_uncleared<T: Pod>(&mut self, n: usize) -> Result<&'a mut [T], Error> {
+        let head = self.carve::<T>(n)?;
+        Self::cast(head)
+    }
+
+    /// The next `n · size_of::<T>()` bytes, aligned for `T`.
+    fn carve<T: Pod>(&mut self, n: usize) -> Result<&'a mut [u8], Error> {
         let buf = core::mem::take(&mut self.rest);
         let pad = buf.as_ptr().align_offset(core::mem::align_of::<T>());
         let bytes = n
@@ -60,7 +77,12 @@ impl<'a> Arena<'a> {
         let (head, tail) = aligned.split_at_mut(bytes);
         self.rest = tail;
         self.used += pad + bytes;
-        head.fill(0);
+        Ok(head)
+    }
+
+    /// `head` as `T`s (aligned and sized by [`Arena::carve`], so the cast does not fail).
+    fn cast<T: Pod>(head: &'a mut [u8]) -> Result<&'a mut [T], Error> {
+        let bytes = head.len();
         bytemuck::try_cast_slice_mut(head).map_err(|_| Error::BufferTooSmall {
             needed: bytes,
             got: 0,
@@ -89,5 +111,22 @@ mod tests {
         assert!(a.take::<u16>(4).is_ok());
         let used = a.used();
         assert_eq!(a.rest().len(), 63 - used);
+    }
+
+    #[test]
+    fn an_uncleared_take_keeps_the_bytes_and_the_alignment() {
+        let mut buf = [0xAAu8; 64];
+        let mut a = Arena::new(&mut buf[1..]);
+        let x: &mut [u8] = a.take_uncleared(3).unwrap();
+        assert_eq!(x, &[0xAA; 3]);
+        let y: &mut [u32] = a.take_uncleared(4).unwrap();
+        assert_eq!(y.as_ptr() as usize % 4, 0);
+        assert_eq!(y, &[0xAAAA_AAAA; 4]);
+        let z: &mut [u16] = a.take(2).unwrap();
+        assert_eq!(z, &[0, 0]);
+        assert!(matches!(
+            a.take_uncleared::<u64>(100),
+            Err(Error::BufferTooSmall { .. })
+        ));
     }
 }

@@ -987,7 +987,9 @@ pub fn detect(
     };
     let box_features: &mut [[i32; PROPOSAL_FEATURES]] = arena.take(cfg.max_proposals)?;
     let box_scores: &mut [u16] = arena.take(cfg.max_proposals)?;
-    run.stage = arena.take(stage_len(&scratch_parts(models, cfg)))?;
+    // Every stage carves its own zeroed buffers from this region (or writes before it
+    // reads), and each layer's stages find the previous ones' data in it anyway.
+    run.stage = arena.take_uncleared(stage_len(&scratch_parts(models, cfg)))?;
 
     let search = proposals.is_none();
     if let (Some(shared), Some(near)) = (run.shared.as_deref_mut(), sharing.as_ref()) {

@@ -152,7 +152,12 @@ pub fn prepare_within<'a>(
     }
     let stride = sw + 1;
     let mut arena = Arena::new(scratch);
-    let integral: &mut [u64] = arena.take(stride * (sh + 1))?;
+    // Row 0 and column 0 are zeroed here, every other entry is written below.
+    let integral: &mut [u64] = arena.take_uncleared(stride * (sh + 1))?;
+    integral.iter_mut().step_by(stride).for_each(|v| *v = 0);
+    if let Some(top) = integral.get_mut(..stride) {
+        top.fill(0);
+    }
     for y in 0..sh {
         let row = edges
             .row(y0 + y)
@@ -168,7 +173,8 @@ pub fn prepare_within<'a>(
         }
     }
     // Boxes overlap and rings overlap boxes: each pixel's HSV is worked out once here.
-    let hsv_map: &mut [u64] = arena.take(width * height)?;
+    // Written in full below (the frame is `width` x `height`).
+    let hsv_map: &mut [u64] = arena.take_uncleared(width * height)?;
     for (row, out) in rgb.rows().zip(hsv_map.chunks_exact_mut(width.max(1))) {
         for (&p, o) in row.iter().zip(out.iter_mut()) {
             *o = pack(hsv(p));

@@ -866,8 +866,10 @@ pub fn detect_single(
     let (pw, ph) = pad::padded_size(w, h);
     let (vw, vh) = vote_size(pw, ph, model.out());
     let mut arena = Arena::new(scratch);
-    let padded: &mut [[u8; 3]] = arena.take(pw * ph)?;
-    let chn_out: &mut [u8] = arena.take(channels::output_len(pw, ph))?;
+    // Written in full by `pad::pad` below.
+    let padded: &mut [[u8; 3]] = arena.take_uncleared(pw * ph)?;
+    // `compute_into` carves (and zeroes) its planes from these bytes itself.
+    let chn_out: &mut [u8] = arena.take_uncleared(channels::output_len(pw, ph))?;
     let tmp: &mut [u32] = arena.take(triangle::scratch_len(pw, 1))?;
     let work = arena.rest();
 
@@ -881,8 +883,9 @@ pub fn detect_single(
     } else {
         &mut []
     };
-    let vote_map: &mut [u16] = arena.take(vw * vh)?;
-    let norm: &mut [u16] = arena.take(w * h)?;
+    // `votes` clears its map itself; `normalise` writes every pixel of `norm`.
+    let vote_map: &mut [u16] = arena.take_uncleared(vw * vh)?;
+    let norm: &mut [u16] = arena.take_uncleared(w * h)?;
     if config.sharpen > 0 {
         let plane: &mut [u16] = arena.take(pw * ph)?;
         smooth_rgb(padded, tmp, plane, colour)?;
@@ -1068,7 +1071,8 @@ fn edge_map(
 ) -> Result<(), Error> {
     let (w, h) = (rgb.width(), rgb.height());
     if !config.multiscale {
-        let single = arena.take::<u8>(single_len(config, w, h))?;
+        // Scratch for `detect_single`, which carves its own buffers from it.
+        let single = arena.take_uncleared::<u8>(single_len(config, w, h))?;
         return detect_single(model, config, rgb, single, edges);
     }
     let acc: &mut [u32] = arena.take(w * h)?;

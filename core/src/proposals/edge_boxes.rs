@@ -960,7 +960,8 @@ pub fn propose(
     }
 
     // 2. Affinities.
-    let links: &mut [Link] = arena.take(config.max_affinities as usize)?;
+    // Written front to back; a group's links are read only in its written range.
+    let links: &mut [Link] = arena.take_uncleared(config.max_affinities as usize)?;
     let seen = cur;
     seen.fill(0);
     let mut nl = 0usize;
@@ -1041,7 +1042,10 @@ pub fn propose(
     // Integral images: group magnitudes at centroids, grouped pixel magnitudes.
     let w1 = w + 1;
     let gi_img: &mut [u64] = arena.take(w1 * (h + 1))?;
-    let pi_img: &mut [u64] = arena.take(w1 * (h + 1))?;
+    // Row 0 and column 0 are zeroed here, every other entry is written below.
+    let pi_img: &mut [u64] = arena.take_uncleared(w1 * (h + 1))?;
+    pi_img.iter_mut().step_by(w1).for_each(|v| *v = 0);
+    pi_img[..w1].fill(0);
     for g in 1..=ng {
         let gr = &groups[g];
         let at = (usize::from(gr.py) + 1) * w1 + usize::from(gr.px) + 1;
