@@ -133,6 +133,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     let mean = frame_ms.iter().sum::<f64>() / runs;
     println!("{:<28} {:>10.2}", "frame", mean);
+    // On a shared or throttled machine the fastest run is the steadier figure.
+    let fastest = frame_ms.iter().copied().fold(f64::INFINITY, f64::min);
+    println!("{:<28} {:>10.2}", "frame, fastest run", fastest);
     println!(
         "scratch: {} bytes ({:.2} MiB); outputs: {:.2} MiB probability map + {} box slots",
         scratch_bytes,
