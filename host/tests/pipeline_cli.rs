@@ -9,6 +9,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
+use tod_core::bundle::Bundle;
 
 const EDGES: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -324,4 +325,61 @@ fn bad_input_names_the_cause() {
         EDGES,
     ]);
     assert!(e.contains("--force"), "{e}");
+}
+
+#[test]
+fn geometry_is_copied_from_a_bundle() {
+    let (data, bundle) = fixture();
+    let out = temp("geo").with_extension("todm");
+    tod(&[
+        "train",
+        "--dataset",
+        s(data),
+        "--split",
+        "test",
+        "--out",
+        s(&out),
+        "--edges",
+        EDGES,
+        "--geometry",
+        s(bundle),
+        "--trees",
+        "3",
+    ]);
+    let (a, b) = (std::fs::read(bundle).unwrap(), std::fs::read(&out).unwrap());
+    let (a, b) = (Bundle::parse(&a).unwrap(), Bundle::parse(&b).unwrap());
+    for tag in [*b"CONF", *b"SPRI", *b"EDGF"] {
+        assert_eq!(a.section(tag).unwrap(), b.section(tag).unwrap(), "{tag:?}");
+    }
+    // The classifier and the regressor were trained anew (3 trees, on other frames).
+    assert_ne!(a.section(*b"RFRG").unwrap(), b.section(*b"RFRG").unwrap());
+    assert!(b.section(*b"OCCL").is_ok());
+    // A bundle for another frame size, or one without the pipeline's sections, is refused.
+    let e = fails(&[
+        "train",
+        "--dataset",
+        s(data),
+        "--out",
+        s(&temp("geo2").with_extension("todm")),
+        "--edges",
+        EDGES,
+        "--geometry",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../models/tod-default.todm"),
+    ]);
+    assert!(
+        e.contains("2048x1024") && e.contains("512x256") && e.contains("tod-default.todm"),
+        "{e}"
+    );
+    let e = fails(&[
+        "train",
+        "--dataset",
+        s(data),
+        "--out",
+        s(&temp("geo3").with_extension("todm")),
+        "--edges",
+        EDGES,
+        "--geometry",
+        EDGES,
+    ]);
+    assert!(e.contains("CONF") && e.contains(EDGES), "{e}");
 }

@@ -52,6 +52,12 @@ pub struct Args {
     /// instead of every size its region's rows admit: fewer windows, far less search time.
     #[arg(long)]
     pub layer_prior: bool,
+    /// Copy the frame size, camera, layers (regions, scales), fusion, flags and size prior of
+    /// this bundle instead of learning them; only the occlusion classifier and the regressor
+    /// are trained on --dataset. Keeps a deployed bundle's speed and memory while training
+    /// on other or more frames. The dataset's frames must be the bundle's size.
+    #[arg(long, conflicts_with_all = ["layers", "shifts", "fusion", "plain_edges", "ucm", "layer_prior"])]
+    pub geometry: Option<PathBuf>,
     /// Trees of the regression forest.
     #[arg(long)]
     pub trees: Option<usize>,
@@ -85,6 +91,7 @@ pub fn run(args: Args) -> Result<()> {
         plain_edges: args.plain_edges,
         ucm_contours: args.ucm,
         layer_prior: args.layer_prior,
+        geometry: args.geometry.clone(),
         limit: args.limit,
         ..TrainParams::default()
     };

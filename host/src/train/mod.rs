@@ -72,6 +72,11 @@ pub struct TrainParams {
     pub horizon_frac: f64,
     /// Use only the first N training frames.
     pub limit: Option<usize>,
+    /// A bundle whose `CONF` (frame size, camera, layers and their scales, fusion, flags) and
+    /// `SPRI` (size prior, with any layer limits) are copied instead of learned: the
+    /// occlusion classifier and the regressor are then trained on this dataset for that
+    /// bundle's geometry, which keeps its speed and memory.
+    pub geometry: Option<std::path::PathBuf>,
 }
 
 impl Default for TrainParams {
@@ -92,6 +97,7 @@ impl Default for TrainParams {
             focal_px_at_2048: 2260.0,
             horizon_frac: 0.39,
             limit: None,
+            geometry: None,
         }
     }
 }
@@ -179,6 +185,73 @@ pub fn pixels(img: &image::RgbImage) -> Vec<[u8; 3]> {
     img.pixels().map(|p| p.0).collect()
 }
 
+/// `CONF` and `SPRI` learned from the training obstacles (spec §1, §5): the parsed
+/// configuration and both sections' bytes.
+fn learn_geometry(
+    boxes: &[Rect],
+    w: u32,
+    h: u32,
+    params: &TrainParams,
+) -> Result<(PipelineConfig, Vec<u8>, Vec<u8>)> {
+    let learned = layers::learn(boxes, w, h, &params.layers)?;
+    let mut frames_k = learned.frames.clone();
+    for (l, &s) in frames_k.iter_mut().zip(&params.shifts) {
+        l.shift = s;
+    }
+    let camera = Camera {
+        focal_q16: (params.focal_px_at_2048 * w as f64 / 2048.0 * 65536.0).round() as u32,
+        height_mm: (params.camera_height_m * 1000.0).round() as u32,
+        horizon_q16: (params.horizon_frac * h as f64 * 65536.0).round() as i32,
+    };
+    let mut conf = PipelineConfig::new(w as usize, h as usize, camera, params.fusion, &frames_k)
+        .map_err(|e| anyhow::anyhow!("layers: {e}"))?;
+    conf.plain_edges = params.plain_edges;
+    conf.ucm_contours = params.ucm_contours;
+    let mut conf_bytes = vec![0u8; 128];
+    let n = conf.encode(&mut conf_bytes).context("encoding CONF")?;
+    conf_bytes.truncate(n);
+    let sized: Vec<(Rect, usize)> = boxes.iter().map(|&b| (b, h as usize)).collect();
+    let bands = size_prior::learn(&sized, params.prior_bands, size_prior::RELEASE_MARGIN);
+    let limits = params.layer_prior.then(|| {
+        size_prior::layer_limits(
+            boxes,
+            &learned.assignment,
+            learned.frames.len(),
+            params.layer_prior_margin,
+        )
+    });
+    let prior_bytes = size_prior::encode_with_limits(&bands, limits.as_deref());
+    Ok((conf, conf_bytes, prior_bytes))
+}
+
+/// `CONF` and `SPRI` copied from the bundle at `path`, which must be for `w` x `h` frames.
+fn geometry_of(path: &Path, w: u32, h: u32) -> Result<(PipelineConfig, Vec<u8>, Vec<u8>)> {
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("{}: cannot read the geometry bundle", path.display()))?;
+    let bundle = Bundle::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let section = |tag: [u8; 4]| {
+        bundle
+            .section(tag)
+            .map(<[u8]>::to_vec)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    };
+    let conf_bytes = section(tod_core::config::TAG)?;
+    let prior_bytes = section(tod_core::proposals::prior::PRIOR_TAG)?;
+    let conf = PipelineConfig::parse(&conf_bytes)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    tod_core::proposals::SizePrior::parse(&prior_bytes)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    if (conf.width, conf.height) != (w as usize, h as usize) {
+        bail!(
+            "{}: its layers are for {}x{} frames, the training frames are {w}x{h}",
+            path.display(),
+            conf.width,
+            conf.height
+        );
+    }
+    Ok((conf, conf_bytes, prior_bytes))
+}
+
 /// Trains every model on the `split` frames of `dataset`, with the edge forest of
 /// `edges_bundle`, and returns the bundle's bytes.
 pub fn train(
@@ -231,34 +304,11 @@ pub fn train(
             dataset.root().display()
         );
     }
-    let learned = layers::learn(&boxes, w, h, &params.layers)?;
-    let mut frames_k = learned.frames.clone();
-    for (l, &s) in frames_k.iter_mut().zip(&params.shifts) {
-        l.shift = s;
-    }
-    let camera = Camera {
-        focal_q16: (params.focal_px_at_2048 * w as f64 / 2048.0 * 65536.0).round() as u32,
-        height_mm: (params.camera_height_m * 1000.0).round() as u32,
-        horizon_q16: (params.horizon_frac * h as f64 * 65536.0).round() as i32,
+    let (conf, conf_bytes, prior_bytes) = match &params.geometry {
+        Some(g) => geometry_of(g, w, h)?,
+        None => learn_geometry(&boxes, w, h, params)?,
     };
-    let mut conf = PipelineConfig::new(w as usize, h as usize, camera, params.fusion, &frames_k)
-        .map_err(|e| anyhow::anyhow!("layers: {e}"))?;
-    conf.plain_edges = params.plain_edges;
-    conf.ucm_contours = params.ucm_contours;
-    let mut conf_bytes = vec![0u8; 128];
-    let n = conf.encode(&mut conf_bytes).context("encoding CONF")?;
-    conf_bytes.truncate(n);
-    let sized: Vec<(Rect, usize)> = boxes.iter().map(|&b| (b, h as usize)).collect();
-    let bands = size_prior::learn(&sized, params.prior_bands, size_prior::RELEASE_MARGIN);
-    let limits = params.layer_prior.then(|| {
-        size_prior::layer_limits(
-            &boxes,
-            &learned.assignment,
-            learned.frames.len(),
-            params.layer_prior_margin,
-        )
-    });
-    let prior_bytes = size_prior::encode_with_limits(&bands, limits.as_deref());
+    let frames_k = conf.layers().to_vec();
 
     let mut writer = BundleWriter::new();
     writer.section(tod_core::config::TAG, conf_bytes.clone())?;
@@ -268,7 +318,7 @@ pub fn train(
     let models = Models::partial(&stage1).map_err(|e| anyhow::anyhow!("bundle: {e}"))?;
 
     let stage2;
-    let (models, edges_total, positives) = if params.plain_edges {
+    let (models, edges_total, positives) = if conf.plain_edges {
         (models, 0, 0)
     } else {
         // Pass 1: atomic edges, their features and labels.
