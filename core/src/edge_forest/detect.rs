@@ -916,15 +916,32 @@ pub fn resize_rgb(
             got: dst.len(),
         });
     }
-    for y in 0..dh {
-        for x in 0..dw {
-            let mut px = [0u8; 3];
-            for (k, p) in px.iter_mut().enumerate() {
-                *p = bilinear(src.width(), src.height(), dw, dh, x, y, |xx, yy| {
-                    src.get(xx, yy).map_or(0, |p| u64::from(p[k]))
-                }) as u8;
+    let (sw, sh) = (src.width(), src.height());
+    // `bilinear`'s arithmetic per channel, with the column positions tabled per chunk of
+    // columns and the row position computed once per row (no divisions per pixel).
+    const CHUNK: usize = 256;
+    let mut cols = [(0usize, 0usize, 0u64); CHUNK];
+    for c0 in (0..dw).step_by(CHUNK) {
+        let n = CHUNK.min(dw - c0);
+        for (i, c) in cols.iter_mut().take(n).enumerate() {
+            *c = source_pos(c0 + i, sw, dw);
+        }
+        for y in 0..dh {
+            let (y0, y1, fy) = source_pos(y, sh, dh);
+            let (r0, r1) = (src.row(y0), src.row(y1));
+            let at = |r: Option<&[[u8; 3]]>, x: usize| r.and_then(|r| r.get(x)).copied();
+            let row = &mut dst[y * dw + c0..y * dw + c0 + n];
+            for (d, &(x0, x1, fx)) in row.iter_mut().zip(&cols[..n]) {
+                let (a, b, c, e) = (at(r0, x0), at(r0, x1), at(r1, x0), at(r1, x1));
+                for (k, o) in d.iter_mut().enumerate() {
+                    let ch = |p: Option<[u8; 3]>| p.map_or(0, |p| u64::from(p[k]));
+                    let v = ch(a) * (65536 - fx) * (65536 - fy)
+                        + ch(b) * fx * (65536 - fy)
+                        + ch(c) * (65536 - fx) * fy
+                        + ch(e) * fx * fy;
+                    *o = ((v + (1 << 31)) >> 32) as u8;
+                }
             }
-            dst[y * dw + x] = px;
         }
     }
     Ok(())
@@ -947,7 +964,7 @@ pub fn resize(src: ImageView<'_, u16>, dw: usize, dh: usize, dst: &mut [u16]) ->
     //   = (1 − fx)(a(1 − fy) + c·fy) + fx(b(1 − fy) + d·fy),
     // the same integer, with each blended value below 2^32 (weights sum to 2^16).
     const CHUNK: usize = 256;
-    const BLEND: usize = 512;
+    const BLEND: usize = 1024;
     let mut cols = [(0usize, 0usize, 0u64); CHUNK];
     let mut blend = [0u32; BLEND];
     for c0 in (0..dw).step_by(CHUNK) {
@@ -1373,6 +1390,7 @@ mod tests {
             (3000, 4, 300, 9),
             (1200, 3, 700, 5),
             (33, 17, 1031, 40),
+            (1295, 6, 647, 3),
         ] {
             let src: Vec<u16> = (0..sw * sh)
                 .map(|i| {
@@ -1397,6 +1415,47 @@ mod tests {
                         want,
                         "{sw}x{sh} -> {dw}x{dh} at ({x}, {y})"
                     );
+                }
+            }
+        }
+    }
+
+    /// `resize_rgb` gives `bilinear`'s value per channel at every pixel, up and down.
+    #[test]
+    fn resize_rgb_matches_bilinear() {
+        let mut seed = 0x85eb_ca6b_u32;
+        for (sw, sh, dw, dh) in [
+            (1, 1, 5, 3),
+            (1295, 6, 647, 3),
+            (7, 5, 3, 2),
+            (300, 4, 700, 9),
+            (33, 17, 1031, 40),
+        ] {
+            let src: Vec<[u8; 3]> = (0..sw * sh)
+                .map(|i| {
+                    seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    match i % 5 {
+                        0 => [255; 3],
+                        1 => [0; 3],
+                        _ => [(seed >> 24) as u8, (seed >> 16) as u8, (seed >> 8) as u8],
+                    }
+                })
+                .collect();
+            let view = ImageView::new(&src, sw, sh).unwrap();
+            let mut out = vec![[0u8; 3]; dw * dh];
+            resize_rgb(view, dw, dh, &mut out).unwrap();
+            for y in 0..dh {
+                for x in 0..dw {
+                    for k in 0..3 {
+                        let want = bilinear(sw, sh, dw, dh, x, y, |xx, yy| {
+                            view.get(xx, yy).map_or(0, |p| u64::from(p[k]))
+                        });
+                        assert_eq!(
+                            u64::from(out[y * dw + x][k]),
+                            want,
+                            "{sw}x{sh} -> {dw}x{dh} at ({x}, {y}) channel {k}"
+                        );
+                    }
                 }
             }
         }
