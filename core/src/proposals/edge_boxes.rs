@@ -555,10 +555,8 @@ impl Scorer<'_> {
                 }
             }
         }
-        if hopeless(sub) {
-            return None;
-        }
-        // Max-product relaxation through groups strictly inside the ring.
+        // Max-product relaxation through groups strictly inside the ring (every reach above
+        // was followed by the hopeless test).
         let cap = self.queue.len().max(1);
         while len > 0 {
             let i = self.queue.get(head).copied().unwrap_or(0) as usize;
