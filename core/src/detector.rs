@@ -439,7 +439,7 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
         stage("edge boxes", layer[6]),
         stage("fusion crop", layer[7]),
         stage(
-            "proposal features: integral image over R_1, HSV map",
+            "proposal features: integral image over R_1",
             proposal_features::scratch_len_within(
                 c.width,
                 c.height,

@@ -43,10 +43,10 @@
 //! ([`H_BIN_EDGES`]), S and V by `⌊16·S⌋`, `⌊16·V⌋` (capped at 15), also exact. The standard
 //! deviations use H, S, V rounded to Q0.16 and an exact integer square root (floor).
 //!
-//! Scratch ([`scratch_len`]): the integral image, 8 · (W + 1) · (H + 1) bytes, and every
-//! pixel's HSV packed in a `u64` (computed once in [`prepare`]: boxes and rings overlap), 8 · W
-//! · H bytes, plus alignment: 33.6 MB at 2048x1024. The histograms live on the stack (1 KiB for
-//! the mode, 384 B for HSV).
+//! Scratch ([`scratch_len`]): the integral image, 8 · (W + 1) · (H + 1) bytes plus alignment
+//! (16.8 MB at 2048x1024, 6.1 MB over the shipped bundle's R_1). HSV is worked out per sampled
+//! pixel from the frame ([`hsv`], divisions by reciprocal tables), not kept per pixel. The
+//! histograms live on the stack (1 KiB for the mode, 384 B for HSV).
 
 use crate::arena::{bytes_for, Arena};
 use crate::proposals::Proposal;
@@ -89,8 +89,10 @@ pub fn scratch_len(width: usize, height: usize) -> usize {
 /// zero outside `support`: the integral image covers only `support`.
 pub fn scratch_len_within(width: usize, height: usize, support: Rect) -> usize {
     let (sw, sh) = (support.w as usize, support.h as usize);
+    // The frame's size no longer matters (colours are read from the frame itself); the
+    // parameters stay for callers.
+    let _ = (width, height);
     bytes_for::<u64>((sw + 1).saturating_mul(sh + 1))
-        + bytes_for::<u64>(width.saturating_mul(height))
 }
 
 /// The frame, its edge map and the packed integral image of the edge map, ready for
@@ -103,8 +105,8 @@ pub struct FeatureMaps<'a> {
     /// (support.w + 1) x (support.h + 1), row-major; entry (x, y) sums the support's pixels
     /// `0..x`, `0..y` (support coordinates).
     integral: &'a [u64],
-    /// W x H, row-major: each pixel's [`Hsv`], packed ([`pack`]).
-    hsv: &'a [u64],
+    /// The frame, whose pixels' [`hsv`] the colour features sample.
+    rgb: ImageView<'a, [u8; 3]>,
     width: usize,
     height: usize,
 }
@@ -172,19 +174,11 @@ pub fn prepare_within<'a>(
             cur[x + 1] = prev[x + 1] + run;
         }
     }
-    // Boxes overlap and rings overlap boxes: each pixel's HSV is worked out once here.
-    // Written in full below (the frame is `width` x `height`).
-    let hsv_map: &mut [u64] = arena.take_uncleared(width * height)?;
-    for (row, out) in rgb.rows().zip(hsv_map.chunks_exact_mut(width.max(1))) {
-        for (&p, o) in row.iter().zip(out.iter_mut()) {
-            *o = pack(hsv(p));
-        }
-    }
     Ok(FeatureMaps {
         edges,
         support,
         integral,
-        hsv: hsv_map,
+        rgb,
         width,
         height,
     })
@@ -201,9 +195,9 @@ impl FeatureMaps<'_> {
         self.height
     }
 
-    /// Row `y` of the packed HSV map.
-    fn hsv_row(&self, y: usize) -> Option<&[u64]> {
-        self.hsv.get(y * self.width..(y + 1) * self.width)
+    /// Row `y` of the frame.
+    fn rgb_row(&self, y: usize) -> Option<&[[u8; 3]]> {
+        self.rgb.row(y)
     }
 
     fn at(&self, x: usize, y: usize) -> u64 {
@@ -307,7 +301,44 @@ const H_BIN_OF_DEGREE: [u8; 360] = {
     t
 };
 
-/// Integer HSV of an RGB pixel (see the module doc).
+/// Shift of the reciprocal tables: `⌊x / d⌋ = (x · RECIP[d]) >> RECIP_SHIFT` with
+/// `RECIP[d] = ⌊2^39 / d⌋ + 1` holds whenever `x · d < 2^39` (the error term `x · ε / 2^39`,
+/// `ε ≤ 1`, stays below `1 / d`), and `x · RECIP[d]` fits `u64` for `x < 2^27`. Every quotient
+/// [`hsv`] takes meets both (checked on every colour by a test).
+const RECIP_SHIFT: u32 = 39;
+
+/// `⌊2^39 / d⌋ + 1` for `d = 0..256` (entry 0 unused): the divisions by `max`.
+const RECIP_MAX: [u64; 256] = {
+    let mut t = [0u64; 256];
+    let mut d = 1;
+    while d < 256 {
+        t[d] = (1u64 << RECIP_SHIFT) / d as u64 + 1;
+        d += 1;
+    }
+    t
+};
+
+/// `⌊2^39 / (6·Δ)⌋ + 1` for `Δ = 0..256` (entry 0 unused): the divisions of the hue ratio.
+const RECIP_6DELTA: [u64; 256] = {
+    let mut t = [0u64; 256];
+    let mut d = 1;
+    while d < 256 {
+        t[d] = (1u64 << RECIP_SHIFT) / (6 * d as u64) + 1;
+        d += 1;
+    }
+    t
+};
+
+/// `⌊x / d⌋` by the reciprocal `r` of `d` (see [`RECIP_SHIFT`]).
+#[inline(always)]
+fn div_by(x: u32, r: u64) -> u32 {
+    ((u64::from(x) * r) >> RECIP_SHIFT) as u32
+}
+
+/// Integer HSV of an RGB pixel (see the module doc). Divisions are multiplications by the
+/// reciprocal tables above, with the same quotients: boxes and rings read about 2 k pixels
+/// each, so this runs a few million times a frame.
+#[inline]
 pub fn hsv(p: [u8; 3]) -> Hsv {
     let [r, g, b] = p.map(u32::from);
     let max = r.max(g).max(b);
@@ -327,15 +358,24 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
     } else {
         4 * delta + r - g
     };
-    let den = (6 * delta).max(1);
-    // num < den ≤ 1530: every product below fits u32.
-    let degree = (360 * num / den) as usize;
-    let h_bin = H_BIN_OF_DEGREE.get(degree).copied().unwrap_or(0);
-    // Saturate rather than wrap: a hue just below 360° stays near 1, as in the float.
-    let h = ((num << 16) + den / 2) / den;
-    let h = h.min(65535);
-    let s = ((delta << 16) + max / 2).checked_div(max).unwrap_or(0);
-    let s_bin = (16 * delta).checked_div(max).map_or(0, |b| b.min(15) as u8);
+    let (h, h_bin) = if delta == 0 {
+        (0, H_BIN_OF_DEGREE[0])
+    } else {
+        let rd = RECIP_6DELTA[delta as usize];
+        // num < 6·delta ≤ 1530: 360·num < 2^20 and (num << 16) + 3·delta < 2^27.
+        let degree = div_by(360 * num, rd) as usize;
+        let h_bin = H_BIN_OF_DEGREE.get(degree).copied().unwrap_or(0);
+        // Saturate rather than wrap: a hue just below 360° stays near 1, as in the float.
+        let h = div_by((num << 16) + 3 * delta, rd).min(65535);
+        (h, h_bin)
+    };
+    let (s, s_bin) = if max == 0 {
+        (0, 0)
+    } else {
+        let rm = RECIP_MAX[max as usize];
+        let s = div_by((delta << 16) + max / 2, rm);
+        (s, div_by(16 * delta, rm).min(15) as u8)
+    };
     let v = ((max << 16) + 127) / 255;
     let v_bin = ((16 * max) / 255).min(15) as u8;
     Hsv {
@@ -345,28 +385,6 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
         h_bin,
         s_bin,
         v_bin,
-    }
-}
-
-/// [`Hsv`] packed in a `u64`: H bits 0-15, S 16-32, V 33-49, the bins 50-53, 54-57, 58-61.
-fn pack(p: Hsv) -> u64 {
-    u64::from(p.h)
-        | u64::from(p.s) << 16
-        | u64::from(p.v) << 33
-        | u64::from(p.h_bin) << 50
-        | u64::from(p.s_bin) << 54
-        | u64::from(p.v_bin) << 58
-}
-
-/// The inverse of [`pack`].
-fn unpack(v: u64) -> Hsv {
-    Hsv {
-        h: (v & 0xffff) as u32,
-        s: ((v >> 16) & 0x1_ffff) as u32,
-        v: ((v >> 33) & 0x1_ffff) as u32,
-        h_bin: ((v >> 50) & 0xf) as u8,
-        s_bin: ((v >> 54) & 0xf) as u8,
-        v_bin: ((v >> 58) & 0xf) as u8,
     }
 }
 
@@ -474,7 +492,7 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
     let (mut max_e, mut nonzero) = (0u16, 0u32);
     let mut inner = ColourStats::new();
     for y in (r.y as usize..r.y as usize + bh).step_by(s) {
-        let (Some(erow), Some(crow)) = (maps.edges.row(y), maps.hsv_row(y)) else {
+        let (Some(erow), Some(crow)) = (maps.edges.row(y), maps.rgb_row(y)) else {
             continue;
         };
         for x in (r.x as usize..r.x as usize + bw).step_by(s) {
@@ -486,7 +504,7 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
                         *l += 1;
                     }
                 }
-                inner.add(unpack(c));
+                inner.add(hsv(c));
             }
         }
     }
@@ -529,7 +547,7 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
     let gs = sample_stride(g.w as usize, g.h as usize);
     let mut ring = ColourStats::new();
     for y in (g.y as usize..g.bottom() as usize).step_by(gs) {
-        let Some(crow) = maps.hsv_row(y) else {
+        let Some(crow) = maps.rgb_row(y) else {
             continue;
         };
         let in_rows = (r.y as usize..r.bottom() as usize).contains(&y);
@@ -538,7 +556,7 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
                 continue;
             }
             if let Some(&c) = crow.get(x) {
-                ring.add(unpack(c));
+                ring.add(hsv(c));
             }
         }
     }
@@ -747,12 +765,11 @@ mod tests {
     }
 
     #[test]
-    fn hsv_matches_its_definition_on_every_colour_and_packs_losslessly() {
+    fn hsv_matches_its_definition_on_every_colour() {
         for c in 0u32..1 << 24 {
             let p = [(c >> 16) as u8, (c >> 8) as u8, c as u8];
             let got = hsv(p);
             assert_eq!(got, hsv_by_definition(p), "{p:?}");
-            assert_eq!(unpack(pack(got)), got, "{p:?}");
         }
     }
 
@@ -852,8 +869,8 @@ mod tests {
         )
         .unwrap_err();
         assert!(matches!(e, Error::SizeMismatch { .. }));
-        // Room for the integral image but not for the HSV map.
-        let mut small = vec![0u8; bytes_for::<u64>(5 * 4)];
+        // One entry short of the integral image, wherever the buffer starts.
+        let mut small = vec![0u8; 5 * 4 * 8 - 1];
         assert!(prepare(
             ImageView::new(&rgb, 4, 3).unwrap(),
             ImageView::new(&edges, 4, 3).unwrap(),
