@@ -188,6 +188,11 @@ pub struct Report {
     pub atomic_edge_overflow: usize,
     /// Proposals beyond [`DetectorConfig::proposals_per_layer`], summed over layers.
     pub layer_proposal_overflow: usize,
+    /// Edge groups beyond the Edge Boxes group capacity (`EdgeBoxConfig::max_groups`), left
+    /// ungrouped, summed over layers.
+    pub edge_group_overflow: usize,
+    /// Affinity links beyond `EdgeBoxConfig::max_affinities`, left out, summed over layers.
+    pub affinity_overflow: usize,
     /// Proposals beyond [`DetectorConfig::max_proposals`].
     pub proposal_overflow: usize,
     /// Proposals scored (B^f, or the boxes given from outside).
@@ -209,6 +214,8 @@ impl Report {
     pub fn overflowed(&self) -> bool {
         self.atomic_edge_overflow
             + self.layer_proposal_overflow
+            + self.edge_group_overflow
+            + self.affinity_overflow
             + self.proposal_overflow
             + self.detection_overflow
             > 0
@@ -739,6 +746,8 @@ impl Run<'_, '_> {
             self.props,
         )?;
         self.report.layer_proposal_overflow += found.overflow;
+        self.report.edge_group_overflow += found.groups_dropped;
+        self.report.affinity_overflow += found.links_dropped;
         let props = &self.props[..found.count];
         observe(&Stage::LayerProposals {
             layer: k,

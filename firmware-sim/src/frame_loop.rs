@@ -325,7 +325,12 @@ pub fn fill_message(
     if strong.len() > MAX_DETECTIONS || report.detection_overflow > 0 {
         msg.flags |= FLAG_DETECTIONS_OVERFLOW;
     }
-    if report.layer_proposal_overflow + report.proposal_overflow > 0 {
+    if report.layer_proposal_overflow
+        + report.proposal_overflow
+        + report.edge_group_overflow
+        + report.affinity_overflow
+        > 0
+    {
         msg.flags |= FLAG_PROPOSALS_OVERFLOW;
     }
     if report.atomic_edge_overflow > 0 {

@@ -29,7 +29,8 @@ pub const MAX_DETECTIONS: usize = 16;
 pub const MAX_MESSAGE_LEN: usize = 12 + 14 * MAX_DETECTIONS + 4;
 /// Flag: more detections than [`MAX_DETECTIONS`] were found; the best ones are kept.
 pub const FLAG_DETECTIONS_OVERFLOW: u8 = 1;
-/// Flag: the proposal capacity of the detector overflowed.
+/// Flag: a proposal capacity of the detector overflowed (proposals, or the edge groups and
+/// affinity links of the box search).
 pub const FLAG_PROPOSALS_OVERFLOW: u8 = 2;
 /// Flag: the atomic-edge capacity of the detector overflowed.
 pub const FLAG_ATOMIC_EDGES_OVERFLOW: u8 = 4;

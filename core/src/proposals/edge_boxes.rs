@@ -60,10 +60,16 @@
 //! beyond `out.len()`.
 //!
 //! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists then
-//! the column jump table, raw group masses then the row jump table) and 2 u64 integral images, 28 bytes, so **28 MB per Mpixel**, plus per group
-//! (`max_groups`, default 65536: 6.0 MB) 92 bytes, 8 bytes per affinity link (`max_affinities`,
-//! default 2^19: 4.2 MB), 24 bytes per candidate (the box, and its place in the area-sorted
-//! list the NMS searches) and 8 per perimeter length.
+//! the column jump table, raw group masses then the row jump table) and 2 u32 integral images,
+//! 20 bytes, so **20 MB per Mpixel**, plus per group (`max_groups`, default 16384: 1.5 MB) 92
+//! bytes, 8 bytes per affinity link (`max_affinities`, default 2^17: 1.0 MB), 24 bytes per
+//! candidate (the box, and its place in the area-sorted list the NMS searches) and 8 per
+//! perimeter length.
+//!
+//! The integral images hold `u32`: every sum is exact while the layer's grouped magnitude is
+//! below 2^32 Q0.16 units (65536 full-strength pixels; the shipped bundle's layers reach at
+//! most 0.39 · 2^30 on 140 synthetic frames). Past that, the magnitudes in the integral images
+//! drop their lowest bits ([`integral_shift`]), deterministically, so the sums stay in range.
 
 use super::prior::SizePrior;
 use super::{Proposal, ProposalCount};
@@ -105,10 +111,14 @@ pub struct EdgeBoxConfig {
     /// Affinity links and path products below this are cut, **u16 Q0.16** (0.05 = 3277): an
     /// implementation bound that keeps propagation short; a cut path changes a weight by < 5 %.
     pub min_affinity: u16,
-    /// Most edge groups per layer (65536): bounds memory; more is `BufferTooSmall`.
+    /// Most edge groups per layer (16384; the shipped bundle's layers form at most 2.4 k on
+    /// 140 synthetic frames, the plain-edge baseline 3.7 k): bounds memory. Groups past it, in
+    /// raster order of their first pixel, are left ungrouped and counted
+    /// ([`ProposalCount::groups_dropped`]).
     pub max_groups: u32,
-    /// Most affinity links per layer (2^19, 8 per group): bounds memory; more is
-    /// `BufferTooSmall`.
+    /// Most affinity links per layer (2^17; at most 5.7 k seen with the shipped bundle, 18 k
+    /// with the baseline): bounds memory. Links past it are left out and counted
+    /// ([`ProposalCount::links_dropped`]).
     pub max_affinities: u32,
     /// Candidate windows kept for refinement (10000, the release's maxBoxes).
     pub max_candidates: u32,
@@ -134,8 +144,8 @@ impl Default for EdgeBoxConfig {
             gamma: 2,
             kappa_halves: 3,
             min_affinity: 3277,
-            max_groups: 1 << 16,
-            max_affinities: 1 << 19,
+            max_groups: 1 << 14,
+            max_affinities: 1 << 17,
             max_candidates: 10_000,
             tight: true,
         }
@@ -245,7 +255,7 @@ pub fn scratch_len(config: &EdgeBoxConfig, width: usize, height: usize, capacity
     let ni = (width + 1) * (height + 1);
     let g = group_cap(config, n) + 1;
     3 * bytes_for::<u32>(n + 1)
-        + 2 * bytes_for::<u64>(ni)
+        + 2 * bytes_for::<u32>(ni)
         + bytes_for::<Group>(g)
         + bytes_for::<Acc>(g)
         + 2 * bytes_for::<u32>(g)
@@ -335,13 +345,25 @@ impl B {
     }
 }
 
-/// Box sum of an integral image with row length `w + 1`.
+/// Box sum of an integral image with row length `w + 1` whose entries hold the magnitudes
+/// shifted right by `shift` ([`integral_shift`]), shifted back. The entries are below 2^32 and
+/// so is every box sum: the `u32` arithmetic is exact modulo 2^32, hence exact.
 #[inline]
-fn box_sum(ii: &[u64], w1: usize, b: &B) -> u64 {
+fn box_sum(ii: &[u32], w1: usize, b: &B, shift: u32) -> u64 {
     let at = |x: usize, y: usize| ii.get(y * w1 + x).copied().unwrap_or(0);
-    (at(b.x1, b.y1) + at(b.x0, b.y0))
+    let v = at(b.x1, b.y1)
+        .wrapping_add(at(b.x0, b.y0))
         .wrapping_sub(at(b.x1, b.y0))
-        .wrapping_sub(at(b.x0, b.y1))
+        .wrapping_sub(at(b.x0, b.y1));
+    u64::from(v) << shift
+}
+
+/// The right shift that keeps the integral images in `u32`: 0 (every sum exact) while the
+/// layer's grouped magnitude `total` (Q0.16 units) is below 2^32, i.e. 65536 full-strength
+/// pixels; above, the fewest bits that bring it below (sums then lose those low bits of each
+/// pixel's and group's magnitude).
+fn integral_shift(total: u64) -> u32 {
+    (64 - total.leading_zeros()).saturating_sub(32)
 }
 
 /// Everything box scoring reads and the per-box work buffers.
@@ -357,8 +379,10 @@ struct Scorer<'s> {
     nd: &'s [u32],
     groups: &'s [Group],
     links: &'s [Link],
-    gi: &'s [u64],
-    pi: &'s [u64],
+    gi: &'s [u32],
+    pi: &'s [u32],
+    /// [`integral_shift`] of `gi` and `pi`.
+    shift: u32,
     den: &'s [u64],
     min_affinity: u32,
     /// Per group: the box it was last reached for, whether it is queued, its weight.
@@ -381,7 +405,7 @@ impl Scorer<'_> {
             x1: b.x1 - 1,
             y1: b.y1 - 1,
         };
-        box_sum(self.pi, self.w + 1, &i)
+        box_sum(self.pi, self.w + 1, &i, self.shift)
     }
 
     /// The inner-box pixel magnitude of `b`.
@@ -396,13 +420,13 @@ impl Scorer<'_> {
             x1: ix + iw,
             y1: iy + ih,
         };
-        box_sum(self.pi, self.w + 1, &inner)
+        box_sum(self.pi, self.w + 1, &inner, self.shift)
     }
 
     /// Score of `b` when it can exceed `floor` (**Q16.16**), else `None`: the full scoring
     /// runs only when both magnitude bounds allow it.
     fn score_above(&mut self, b: &B, floor: u32) -> Option<u32> {
-        let g = box_sum(self.gi, self.w + 1, b);
+        let g = box_sum(self.gi, self.w + 1, b, self.shift);
         let p = self.inner(b);
         let ub = g.saturating_sub(p);
         let tight = ub.min(self.interior(b).saturating_sub(p));
@@ -867,29 +891,21 @@ pub fn propose(
         }
     }
     let mut ng = 0usize;
+    let mut groups_dropped = 0usize;
     for p in 0..n {
         let r = lab[p] as usize;
         if r == 0 {
             continue;
         }
         if rmass[r] == UNSEEN {
-            ng += 1;
-            if ng > gcap {
-                // Count the rest to report what was needed.
-                let mut more = ng;
-                for q in p + 1..n {
-                    let r = lab[q] as usize;
-                    if r != 0 && rmass[r] == UNSEEN {
-                        rmass[r] = 0;
-                        more += 1;
-                    }
-                }
-                return Err(Error::BufferTooSmall {
-                    needed: more,
-                    got: gcap,
-                });
+            if ng < gcap {
+                ng += 1;
+                rmass[r] = ng as u32;
+            } else {
+                // No room: the group's pixels stay ungrouped, and it is counted.
+                rmass[r] = 0;
+                groups_dropped += 1;
             }
-            rmass[r] = ng as u32;
         }
         lab[p] = rmass[r];
     }
@@ -901,6 +917,8 @@ pub fn propose(
         g.x0 = u16::MAX;
         g.y0 = u16::MAX;
     }
+    // Grouped magnitude of the layer: it sets the integral images' shift.
+    let mut total = 0u64;
     for p in 0..n {
         let g = lab[p] as usize;
         if g == 0 {
@@ -908,6 +926,7 @@ pub fn propose(
         }
         let (x, y) = (p % w, p / w);
         let ev = u64::from(exy(x, y));
+        total += ev;
         let (c2, s2) = cos_sin_double(oxy(x, y));
         let gr = &mut groups[g];
         gr.m = gr.m.saturating_add(ev as u32);
@@ -996,12 +1015,8 @@ pub fn propose(
         groups[i].astart = astart as u32;
         groups[i].acount = (nl - astart) as u32;
     }
-    if needed_links > links.len() {
-        return Err(Error::BufferTooSmall {
-            needed: needed_links,
-            got: links.len(),
-        });
-    }
+    // Links past the capacity were left out (those groups look less connected); counted.
+    let links_dropped = needed_links - nl;
 
     // Run-start jump tables for the ring scans (the raw masses and pixel lists are done with).
     let nr = rmass;
@@ -1039,25 +1054,28 @@ pub fn propose(
 
     // Integral images: group magnitudes at centroids, grouped pixel magnitudes.
     let w1 = w + 1;
-    let gi_img: &mut [u64] = arena.take(w1 * (h + 1))?;
+    // Entries are magnitudes shifted right by `shift`; every entry and box sum is then at
+    // most `total >> shift < 2^32` (a group's m never exceeds its pixels' sum).
+    let shift = integral_shift(total);
+    let gi_img: &mut [u32] = arena.take(w1 * (h + 1))?;
     // Row 0 and column 0 are zeroed here, every other entry is written below.
-    let pi_img: &mut [u64] = arena.take_uncleared(w1 * (h + 1))?;
+    let pi_img: &mut [u32] = arena.take_uncleared(w1 * (h + 1))?;
     pi_img.iter_mut().step_by(w1).for_each(|v| *v = 0);
     pi_img[..w1].fill(0);
     for g in 1..=ng {
         let gr = &groups[g];
         let at = (usize::from(gr.py) + 1) * w1 + usize::from(gr.px) + 1;
-        gi_img[at] += u64::from(gr.m);
+        gi_img[at] += gr.m >> shift;
     }
     for y in 0..h {
-        let mut rg = 0u64;
-        let mut rp = 0u64;
+        let mut rg = 0u32;
+        let mut rp = 0u32;
         for x in 0..w {
             let p = y * w + x;
             let at = (y + 1) * w1 + x + 1;
             rg += gi_img[at];
             if lab[p] != 0 {
-                rp += u64::from(exy(x, y));
+                rp += u32::from(exy(x, y)) >> shift;
             }
             gi_img[at] = gi_img[at - w1] + rg;
             pi_img[at] = pi_img[at - w1] + rp;
@@ -1091,6 +1109,7 @@ pub fn propose(
         links,
         gi: gi_img,
         pi: pi_img,
+        shift,
         den,
         min_affinity: u32::from(config.min_affinity),
         marks,
@@ -1186,9 +1205,9 @@ pub fn propose(
                 ) else {
                     continue;
                 };
-                let at = |r: &[u64], x: usize| r.get(x).copied().unwrap_or(0);
+                let at = |r: &[u32], x: usize| r.get(x).copied().unwrap_or(0);
                 // Anchored group magnitude in this row strip left of column x (non-decreasing).
-                let strip = |x: usize| at(g1, x).wrapping_sub(at(g0, x));
+                let strip = |x: usize| u64::from(at(g1, x).wrapping_sub(at(g0, x))) << shift;
                 let last = w - bw;
                 let mut next = 0usize;
                 while next <= last {
@@ -1221,9 +1240,12 @@ pub fn propose(
                         next = x0 + hi * cs;
                         continue;
                     }
-                    let psum = (at(p1, x0 + iw) + at(p0, x0))
-                        .wrapping_sub(at(p1, x0))
-                        .wrapping_sub(at(p0, x0 + iw));
+                    let psum = u64::from(
+                        at(p1, x0 + iw)
+                            .wrapping_add(at(p0, x0))
+                            .wrapping_sub(at(p1, x0))
+                            .wrapping_sub(at(p0, x0 + iw)),
+                    ) << shift;
                     let ub = gsum.saturating_sub(psum);
                     if ub <= thr {
                         continue;
@@ -1305,6 +1327,8 @@ pub fn propose(
     Ok(ProposalCount {
         count,
         overflow: nk - count + dropped,
+        groups_dropped,
+        links_dropped,
     })
 }
 
@@ -1637,9 +1661,8 @@ mod tests {
         );
     }
 
-    #[test]
-    fn group_cap_is_reported() {
-        // Isolated dots, each its own strong group.
+    /// Isolated strong dots every 3 pixels of a 30x30 layer: 100 groups, no links.
+    fn dots(cfg: &EdgeBoxConfig) -> (Result<ProposalCount, Error>, [Proposal; 4]) {
         let (w, h) = (30, 30);
         let mut e = vec![0u16; w * h];
         for y in (0..h).step_by(3) {
@@ -1648,14 +1671,10 @@ mod tests {
             }
         }
         let o = vec![0u16; w * h];
-        let cfg = EdgeBoxConfig {
-            max_groups: 10,
-            ..EdgeBoxConfig::default()
-        };
-        let mut s = vec![0u8; scratch_len(&cfg, w, h, 4)];
+        let mut s = vec![0u8; scratch_len(cfg, w, h, 4)];
         let mut out = [Proposal::default(); 4];
         let r = propose(
-            &cfg,
+            cfg,
             ImageView::new(&e, w, h).unwrap(),
             ImageView::new(&o, w, h).unwrap(),
             &frame0(w, h),
@@ -1663,13 +1682,80 @@ mod tests {
             &mut s,
             &mut out,
         );
-        assert_eq!(
-            r,
-            Err(Error::BufferTooSmall {
-                needed: 100,
-                got: 10
-            })
-        );
+        (r, out)
+    }
+
+    #[test]
+    fn groups_past_the_cap_are_left_out_and_counted() {
+        let (all, top) = dots(&EdgeBoxConfig::default());
+        assert_eq!(all.unwrap().groups_dropped, 0);
+        // With every group, the best box reaches below row 10.
+        assert!(top[0].y + top[0].h > 10, "{:?}", top[0]);
+        let cfg = EdgeBoxConfig {
+            max_groups: 40,
+            ..EdgeBoxConfig::default()
+        };
+        let (r, out) = dots(&cfg);
+        let r = r.unwrap();
+        assert_eq!(r.groups_dropped, 60);
+        // Only the first four rows of dots (raster order, rows 0-9) are grouped: every box
+        // holds one of them inside its outer ring, so it starts above row 9, and none reaches
+        // past row 10, as the rows below add nothing but perimeter.
+        assert!(r.count > 0);
+        for b in &out[..r.count] {
+            assert!(b.y < 9 && b.y + b.h <= 10, "{b:?}");
+        }
+    }
+
+    #[test]
+    fn links_past_the_cap_are_left_out_and_counted() {
+        // A ring of edge pixels: its groups link to their neighbours along it.
+        let (w, h) = (40, 40);
+        let mut e = vec![0u16; w * h];
+        let mut o = vec![0u16; w * h];
+        for i in 5..35 {
+            for (x, y, or) in [(i, 5, 32768u16), (i, 34, 32768), (5, i, 0), (34, i, 0)] {
+                e[y * w + x] = 60000;
+                o[y * w + x] = or;
+            }
+        }
+        let run = |cfg: &EdgeBoxConfig| {
+            let mut s = vec![0u8; scratch_len(cfg, w, h, 8)];
+            let mut out = [Proposal::default(); 8];
+            propose(
+                cfg,
+                ImageView::new(&e, w, h).unwrap(),
+                ImageView::new(&o, w, h).unwrap(),
+                &frame0(w, h),
+                None,
+                &mut s,
+                &mut out,
+            )
+            .unwrap()
+        };
+        let full = run(&EdgeBoxConfig::default());
+        assert_eq!(full.links_dropped, 0);
+        let cfg = EdgeBoxConfig {
+            max_affinities: 1,
+            ..EdgeBoxConfig::default()
+        };
+        let cut = run(&cfg);
+        assert!(cut.links_dropped > 0, "{cut:?}");
+        assert_eq!(cut.groups_dropped, 0);
+    }
+
+    #[test]
+    fn integral_shift_keeps_every_sum_in_u32() {
+        assert_eq!(integral_shift(0), 0);
+        assert_eq!(integral_shift(u64::from(u32::MAX)), 0);
+        assert_eq!(integral_shift(1 << 32), 1);
+        assert_eq!(integral_shift(u64::MAX), 32);
+        for t in [1u64 << 32, (1 << 33) + 5, 3 << 40, u64::MAX / 3] {
+            let s = integral_shift(t);
+            assert!(t >> s <= u64::from(u32::MAX), "{t}");
+            // The fewest bits: one less would not fit.
+            assert!(t >> (s - 1) > u64::from(u32::MAX), "{t}");
+        }
     }
 
     #[test]

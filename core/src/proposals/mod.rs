@@ -40,6 +40,11 @@ pub struct ProposalCount {
     pub count: usize,
     /// Boxes that scored high enough but did not fit (the lowest-scoring are dropped).
     pub overflow: usize,
+    /// Edge groups past the search's group capacity, left ungrouped (they score nothing).
+    pub groups_dropped: usize,
+    /// Affinity links past the search's link capacity, left out (their groups then count as
+    /// less connected to a box's boundary).
+    pub links_dropped: usize,
 }
 
 /// One row band of the size prior, in **frame** pixels: a box whose centre row lies in

@@ -229,6 +229,8 @@ struct FrameLog {
     overflow: bool,
     atomic_edge_overflow: usize,
     layer_proposal_overflow: usize,
+    edge_group_overflow: usize,
+    affinity_overflow: usize,
     proposal_overflow: usize,
     detection_overflow: usize,
 }
@@ -344,6 +346,8 @@ pub fn run(args: Args) -> Result<()> {
                 overflow: r.overflowed(),
                 atomic_edge_overflow: r.atomic_edge_overflow,
                 layer_proposal_overflow: r.layer_proposal_overflow,
+                edge_group_overflow: r.edge_group_overflow,
+                affinity_overflow: r.affinity_overflow,
                 proposal_overflow: r.proposal_overflow,
                 detection_overflow: r.detection_overflow,
             })
