@@ -382,6 +382,7 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
     let n = largest_layer(c);
     let e = cfg.max_atomic_edges;
     let frame = c.width * c.height;
+    let base_px = c.layers().first().map_or(0, |l| l.rect.area() as usize);
     let mut layer = [0usize; 8];
     for l in c.layers() {
         let (w, h) = l.working_size();
@@ -417,7 +418,7 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
     [
         held("shared edges (frame-scale layers)", shared),
         held("fusion sum over R_1", bytes_for::<u16>(base)),
-        held("frame occlusion map", bytes_for::<u16>(frame)),
+        held("occlusion map over R_1", bytes_for::<u16>(base_px)),
         held("pooled proposals", bytes_for::<Proposal>(cfg.max_proposals)),
         held(
             "layer proposals",
@@ -446,17 +447,21 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
         stage("edge boxes", layer[6]),
         stage("fusion crop", layer[7]),
         stage(
-            "proposal features: integral image over R_1",
-            proposal_features::scratch_len_within(
-                c.width,
-                c.height,
-                c.layers().first().map_or(Rect::default(), |l| l.rect),
-            ),
+            "proposal features: frame occlusion map, integral image over R_1",
+            bytes_for::<u16>(frame)
+                + proposal_features::scratch_len_within(
+                    c.width,
+                    c.height,
+                    c.layers().first().map_or(Rect::default(), |l| l.rect),
+                ),
         ),
-        stage("ranking", prob_map::rank_scratch_len(cfg.max_proposals)),
+        stage(
+            "ranking",
+            bytes_for::<u16>(frame) + prob_map::rank_scratch_len(cfg.max_proposals),
+        ),
         stage(
             "background map, dense image, probability map",
-            bytes_for::<u16>(frame)
+            2 * bytes_for::<u16>(frame)
                 + bytes_for::<u32>(triangle::scratch_len(c.width, cfg.background_radius))
                     .max(prob_map::map_scratch_len(c.width, c.height))
                     .max(background_scratch_len(models, cfg)),
@@ -504,7 +509,8 @@ struct Run<'m, 'a> {
     /// of every other layer at the frame's scale are cut from it.
     shared: Option<&'a mut [u16]>,
     shared_rect: Rect,
-    /// Frame occlusion map, Q0.16 (maximum over layers).
+    /// The frame occlusion map over R_1 (`base`), Q0.16 (maximum over layers); the frame's
+    /// map is 0 outside R_1, as every layer lies inside it.
     frame_occ: &'a mut [u16],
     /// Pooled proposals B^f and how many are in use.
     pool: &'a mut [Proposal],
@@ -724,13 +730,7 @@ impl Run<'_, '_> {
         let n = ww * wh;
         let occ = ImageView::new(&self.occ[..n], ww, wh)?;
         observe(&Stage::Occlusion { layer: k, map: occ });
-        merge_occlusion(
-            self.frame_occ,
-            self.models.config.width,
-            &layer,
-            occ,
-            self.stage,
-        )?;
+        merge_occlusion(self.frame_occ, self.base, &layer, occ, self.stage)?;
         if !search {
             return Ok(());
         }
@@ -794,11 +794,11 @@ fn superpixel_count(cfg: &DetectorConfig, n: usize) -> u16 {
     (n / cfg.superpixel_area.max(1)).clamp(64, cap.max(64)) as u16
 }
 
-/// Folds a layer's occlusion map into the frame map (pixel-wise maximum); `tmp` holds the
-/// layer's rectangle.
+/// Folds a layer's occlusion map into the frame map over `base` (R_1, which holds every
+/// layer; pixel-wise maximum); `tmp` holds the layer's rectangle.
 fn merge_occlusion(
     frame_occ: &mut [u16],
-    frame_width: usize,
+    base: Rect,
     layer: &LayerFrame,
     occ: ImageView<'_, u16>,
     tmp: &mut [u8],
@@ -806,9 +806,21 @@ fn merge_occlusion(
     let (rw, rh) = (layer.rect.w as usize, layer.rect.h as usize);
     let tmp = Arena::new(tmp).take::<u16>(rw * rh)?;
     resize(occ, rw, rh, tmp)?;
-    let (x0, y0) = (layer.rect.x as usize, layer.rect.y as usize);
+    if !layer
+        .rect
+        .fits_in(base.right() as usize, base.bottom() as usize)
+        || layer.rect.x < base.x
+        || layer.rect.y < base.y
+    {
+        return Err(Error::RectOutOfBounds);
+    }
+    let (x0, y0) = (
+        (layer.rect.x - base.x) as usize,
+        (layer.rect.y - base.y) as usize,
+    );
+    let bw = base.w as usize;
     for y in 0..rh {
-        let at = (y0 + y) * frame_width + x0;
+        let at = (y0 + y) * bw + x0;
         let row = frame_occ
             .get_mut(at..at + rw)
             .ok_or(Error::RectOutOfBounds)?;
@@ -978,7 +990,7 @@ pub fn detect(
             None => None,
         },
         shared_rect: sharing.map_or(Rect::default(), |l| l.rect),
-        frame_occ: arena.take(w * h)?,
+        frame_occ: arena.take(base.area() as usize)?,
         pool: arena.take(cfg.max_proposals)?,
         pooled: 0,
         props: arena.take(cfg.proposals_per_layer)?,
@@ -1026,7 +1038,19 @@ pub fn detect(
     if models.occlusion.is_none() && !c.plain_edges {
         return Ok(report);
     }
-    let frame_occ = ImageView::new(&*run.frame_occ, w, h)?;
+    // The frame occlusion map at the frame's size, in the stage region from here on (the
+    // stages below carve theirs from what follows it): 0 outside R_1.
+    let mut arena = Arena::new(&mut *run.stage);
+    let full: &mut [u16] = arena.take(w * h)?;
+    let rest = arena.rest();
+    let bw = base.w as usize;
+    for (y, row) in run.frame_occ.chunks_exact(bw.max(1)).enumerate() {
+        let at = (base.y as usize + y) * w + base.x as usize;
+        full.get_mut(at..at + bw)
+            .ok_or(Error::RectOutOfBounds)?
+            .copy_from_slice(row);
+    }
+    let frame_occ = ImageView::new(&*full, w, h)?;
     observe(&Stage::FrameOcclusion { map: frame_occ });
     let boxes: &[Proposal] = match proposals {
         Some(given) => given,
@@ -1042,7 +1066,7 @@ pub fn detect(
     {
         // The frame occlusion map is zero outside R_1 (every layer lies inside it): the
         // integral image needs only R_1.
-        let maps = proposal_features::prepare_within(rgb, frame_occ, base, &mut *run.stage)?;
+        let maps = proposal_features::prepare_within(rgb, frame_occ, base, &mut *rest)?;
         proposal_features::features(&maps, boxes, feats)?;
     }
     observe(&Stage::Features {
@@ -1066,7 +1090,7 @@ pub fn detect(
         boxes,
         scores,
         cfg.prob.min_score,
-        &mut *run.stage,
+        &mut *rest,
         out.boxes,
     )?;
     let kept = ranked.kept;
@@ -1082,11 +1106,11 @@ pub fn detect(
     // The background of the probability map, in the stage region (free again): the occlusion
     // edges spread by a triangle filter, so pixels inside and near edge structure outrank
     // flat road.
-    let mut arena = Arena::new(&mut *run.stage);
+    let mut arena = Arena::new(&mut *rest);
     let background: &mut [u16] = arena.take(w * h)?;
     let rest = arena.rest();
     {
-        let frame_occ = ImageView::new(&*run.frame_occ, w, h)?;
+        let frame_occ = ImageView::new(&*full, w, h)?;
         let tmp =
             Arena::new(&mut *rest).take::<u32>(triangle::scratch_len(w, cfg.background_radius))?;
         triangle::smooth(frame_occ, cfg.background_radius, tmp, background)?;
@@ -1094,12 +1118,12 @@ pub fn detect(
         fusion::normalise_max(background);
     }
     // The frame occlusion map has been read: its memory takes the dense tie-break image.
-    dense_map(cfg, base, run.acc, (w, h), &mut *rest, run.frame_occ)?;
+    dense_map(cfg, base, run.acc, (w, h), &mut *rest, full)?;
     prob_map::probability_map(
         &cfg.prob,
         &ranked[..strong],
         Some(ImageView::new(&*background, w, h)?),
-        Some(ImageView::new(&*run.frame_occ, w, h)?),
+        Some(ImageView::new(&*full, w, h)?),
         w,
         h,
         &mut *rest,
