@@ -355,6 +355,28 @@ fn background_scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
         + bytes_for::<u32>(background_tmp_len(cfg, bw, gw))
 }
 
+/// What a stage's working memory may overlap besides the stage region, while it runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reuse {
+    /// The shared edges: first in the scratch, held for the whole frame.
+    Shared,
+    /// A buffer held for the whole frame, outside the layer planes.
+    Held,
+    /// A layer plane ([`LAYER_PLANES`]): held, but free between certain stages.
+    Plane,
+    /// The stage region only.
+    Stage,
+    /// The stage region and the fused, label and edge-id planes (free while a layer's edges
+    /// are computed and summed).
+    Tail,
+    /// The stage region and every layer plane (free from the occlusion map on, and after the
+    /// last layer).
+    Planes,
+    /// Everything but the shared edges and their working image: the shared layer's edges are
+    /// computed first, before anything else is held.
+    Frame,
+}
+
 /// One buffer of [`detect`]'s scratch, for reports of where the memory goes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ScratchPart {
@@ -362,23 +384,45 @@ pub struct ScratchPart {
     pub name: &'static str,
     /// Its bytes (alignment included).
     pub bytes: usize,
-    /// `false`: held for the whole frame; `true`: a stage's working memory, in the region the
-    /// stages share one at a time (the region is as large as the largest of them).
+    /// `false`: held for the whole frame; `true`: a stage's working memory (stages run one at
+    /// a time in the region they share, each also over the free memory `reuse` names).
     pub stage: bool,
+    /// Where it lives.
+    pub reuse: Reuse,
 }
 
 /// Entries of [`scratch_parts`].
-pub const SCRATCH_PARTS: usize = 27;
+pub const SCRATCH_PARTS: usize = 28;
+
+/// The layer planes that lie, in this order, in one block ahead of the stage region: the
+/// working image, the layer's own edges, its fused edges, superpixel labels and atomic-edge
+/// ids. The occlusion map and the orientation are held apart (Edge Boxes reads them while it
+/// works over the block).
+pub const LAYER_PLANES: usize = 5;
+
+/// Bytes of the layer plane block for layers of at most `n` working pixels.
+const fn planes_len(n: usize) -> usize {
+    bytes_for::<[u8; 3]>(n) + 4 * bytes_for::<u16>(n)
+}
+
+/// Bytes of the fused, label and edge-id planes (the [`Reuse::Tail`] credit).
+const fn tail_planes_len(n: usize) -> usize {
+    3 * bytes_for::<u16>(n)
+}
 
 /// [`detect`]'s scratch buffer by buffer: the ones held for the whole frame, then each
-/// stage's share of the common region (largest over the layers). [`scratch_len`] is the sum
-/// of the first kind plus the largest of the second.
+/// stage's working memory (the largest over the layers where it runs per layer).
 pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart; SCRATCH_PARTS] {
     let c = &models.config;
     let base = c.layers().first().map_or(0, fusion::scratch_elems);
-    let shared = shared_layer(c)
+    let sharing = shared_layer(c);
+    let shared = sharing
         .and_then(|k| c.layers().get(k))
         .map_or(0, |l| bytes_for::<u16>(fusion::scratch_elems(l)));
+    let shared_edges = sharing.and_then(|k| c.layers().get(k)).map_or(0, |l| {
+        let (w, h) = l.working_size();
+        bytes_for::<[u8; 3]>(w * h) + edges::detect_scratch_len(&cfg.edges, w, h)
+    });
     let n = largest_layer(c);
     let e = cfg.max_atomic_edges;
     let frame = c.width * c.height;
@@ -386,8 +430,14 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
     let mut layer = [0usize; 8];
     for l in c.layers() {
         let (w, h) = l.working_size();
+        // With a shared layer, the layers at the frame's scale cut their edges from its.
+        let own_edges = sharing.is_none() || l.shift != 0;
         let each = [
-            edges::detect_scratch_len(&cfg.edges, w, h),
+            if own_edges {
+                edges::detect_scratch_len(&cfg.edges, w, h)
+            } else {
+                0
+            },
             superpixels::scratch_len(&cfg.superpixels, w, h),
             atomic_edges::scratch_len(w, h, cfg.max_regions),
             bytes_for::<[i32; occlusion::FEATURES]>(cfg.max_atomic_edges)
@@ -405,66 +455,77 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
             *m = (*m).max(x);
         }
     }
-    let held = |name, bytes| ScratchPart {
+    let part = |name, bytes, reuse| ScratchPart {
         name,
         bytes,
-        stage: false,
+        stage: !matches!(reuse, Reuse::Shared | Reuse::Held | Reuse::Plane),
+        reuse,
     };
-    let stage = |name, bytes| ScratchPart {
-        name,
-        bytes,
-        stage: true,
-    };
+    use Reuse::*;
     [
-        held("shared edges (frame-scale layers)", shared),
-        held("fusion sum over R_1", bytes_for::<u16>(base)),
-        held("occlusion map over R_1", bytes_for::<u16>(base_px)),
-        held("pooled proposals", bytes_for::<Proposal>(cfg.max_proposals)),
-        held(
+        part("shared edges (frame-scale layers)", shared, Shared),
+        part("fusion sum over R_1", bytes_for::<u16>(base), Held),
+        part("occlusion map over R_1", bytes_for::<u16>(base_px), Held),
+        part(
+            "pooled proposals",
+            bytes_for::<Proposal>(cfg.max_proposals),
+            Held,
+        ),
+        part(
             "layer proposals",
             bytes_for::<Proposal>(cfg.proposals_per_layer),
+            Held,
         ),
-        held("layer working image", bytes_for::<[u8; 3]>(n)),
-        held("layer edges", bytes_for::<u16>(n)),
-        held("layer fused edges", bytes_for::<u16>(n)),
-        held("layer superpixel labels", bytes_for::<u16>(n)),
-        held("layer atomic edge ids", bytes_for::<u16>(n)),
-        held("layer occlusion map", bytes_for::<u16>(n)),
-        held("layer orientation", bytes_for::<u16>(n)),
-        held("atomic edge table", bytes_for::<AtomicEdge>(e)),
-        held("atomic edge scores", bytes_for::<u16>(e)),
-        held(
+        part("layer occlusion map", bytes_for::<u16>(n), Held),
+        part("layer orientation", bytes_for::<u16>(n), Held),
+        part("atomic edge table", bytes_for::<AtomicEdge>(e), Held),
+        part("atomic edge scores", bytes_for::<u16>(e), Held),
+        part(
             "proposal feature vectors",
             bytes_for::<[i32; PROPOSAL_FEATURES]>(cfg.max_proposals),
+            Held,
         ),
-        held("proposal scores", bytes_for::<u16>(cfg.max_proposals)),
-        stage("edge detector", layer[0]),
-        stage("superpixels", layer[1]),
-        stage("atomic edges", layer[2]),
-        stage("occlusion features and edges", layer[3]),
-        stage("UCM", layer[4]),
-        stage("orientation", layer[5]),
-        stage("edge boxes", layer[6]),
-        stage("fusion crop", layer[7]),
-        stage(
-            "proposal features: frame occlusion map, integral image over R_1",
+        part("proposal scores", bytes_for::<u16>(cfg.max_proposals), Held),
+        part("layer working image", bytes_for::<[u8; 3]>(n), Plane),
+        part("layer edges", bytes_for::<u16>(n), Plane),
+        part("layer fused edges", bytes_for::<u16>(n), Plane),
+        part("layer superpixel labels", bytes_for::<u16>(n), Plane),
+        part("layer atomic edge ids", bytes_for::<u16>(n), Plane),
+        part(
+            "edge detector, shared layer (with its working image)",
+            shared_edges,
+            Frame,
+        ),
+        part("edge detector", layer[0], Tail),
+        part("superpixels", layer[1], Stage),
+        part("atomic edges", layer[2], Stage),
+        part("occlusion features and edges", layer[3], Stage),
+        part("UCM", layer[4], Stage),
+        part("orientation", layer[5], Planes),
+        part("edge boxes", layer[6], Planes),
+        part("fusion crop", layer[7], Tail),
+        part(
+            "proposal features (frame occlusion map, R_1 integral)",
             bytes_for::<u16>(frame)
                 + proposal_features::scratch_len_within(
                     c.width,
                     c.height,
                     c.layers().first().map_or(Rect::default(), |l| l.rect),
                 ),
+            Planes,
         ),
-        stage(
+        part(
             "ranking",
             bytes_for::<u16>(frame) + prob_map::rank_scratch_len(cfg.max_proposals),
+            Planes,
         ),
-        stage(
-            "background map, dense image, probability map",
+        part(
+            "background, dense image, probability map",
             2 * bytes_for::<u16>(frame)
                 + bytes_for::<u32>(triangle::scratch_len(c.width, cfg.background_radius))
                     .max(prob_map::map_scratch_len(c.width, c.height))
                     .max(background_scratch_len(models, cfg)),
+            Planes,
         ),
     ]
 }
@@ -482,20 +543,65 @@ pub fn shared_layer(c: &PipelineConfig) -> Option<usize> {
         .then_some(first)
 }
 
-/// Scratch bytes [`detect`] needs for the bundle's frame size.
-pub fn scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
-    let parts = scratch_parts(models, cfg);
-    let held: usize = parts.iter().filter(|p| !p.stage).map(|p| p.bytes).sum();
-    held + stage_len(&parts)
+/// How [`detect`] lays out its scratch: the shared edges first; then, for the rest of the
+/// frame, the held buffers, the layer plane block and the stage region. Before any of those
+/// is in use, the shared layer's edges are computed over everything after the shared edges.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ScratchLayout {
+    /// Bytes of the shared edges (0 without a shared layer).
+    pub shared: usize,
+    /// Bytes the shared layer's edge detector and its working image need after them.
+    pub shared_stage: usize,
+    /// Bytes held for the frame besides the shared edges and the layer planes.
+    pub held: usize,
+    /// Bytes of the layer plane block.
+    pub planes: usize,
+    /// Bytes of the stage region.
+    pub stage: usize,
 }
 
-/// Bytes of the region the stages share, one at a time.
-fn stage_len(parts: &[ScratchPart]) -> usize {
-    parts
-        .iter()
-        .filter(|p| p.stage)
-        .map(|p| p.bytes)
-        .fold(0, usize::max)
+impl ScratchLayout {
+    /// Bytes [`detect`] needs.
+    pub const fn total(&self) -> usize {
+        let rest = self.held + self.planes + self.stage;
+        self.shared
+            + if rest > self.shared_stage {
+                rest
+            } else {
+                self.shared_stage
+            }
+    }
+}
+
+/// The layout of [`detect`]'s scratch for the bundle's frame size.
+pub fn scratch_layout(models: &Models<'_>, cfg: &DetectorConfig) -> ScratchLayout {
+    let parts = scratch_parts(models, cfg);
+    let n = largest_layer(&models.config);
+    let (planes, tail) = (planes_len(n), tail_planes_len(n));
+    let mut layout = ScratchLayout {
+        shared: 0,
+        shared_stage: 0,
+        held: 0,
+        planes,
+        stage: 0,
+    };
+    for p in &parts {
+        match p.reuse {
+            Reuse::Shared => layout.shared = p.bytes,
+            Reuse::Held => layout.held += p.bytes,
+            Reuse::Plane => {}
+            Reuse::Frame => layout.shared_stage = p.bytes,
+            Reuse::Stage => layout.stage = layout.stage.max(p.bytes),
+            Reuse::Tail => layout.stage = layout.stage.max(p.bytes.saturating_sub(tail)),
+            Reuse::Planes => layout.stage = layout.stage.max(p.bytes.saturating_sub(planes)),
+        }
+    }
+    layout
+}
+
+/// Scratch bytes [`detect`] needs for the bundle's frame size.
+pub fn scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
+    scratch_layout(models, cfg).total()
 }
 
 /// The working memory of one frame.
@@ -515,18 +621,40 @@ struct Run<'m, 'a> {
     /// Pooled proposals B^f and how many are in use.
     pool: &'a mut [Proposal],
     pooled: usize,
-    rgb: &'a mut [[u8; 3]],
-    own: &'a mut [u16],
-    fused: &'a mut [u16],
-    labels: &'a mut [u16],
-    edge_id: &'a mut [u16],
     occ: &'a mut [u16],
     orient: &'a mut [u16],
     table: &'a mut [AtomicEdge],
     edge_scores: &'a mut [u16],
     props: &'a mut [Proposal],
-    stage: &'a mut [u8],
+    /// Pixels of the largest working image (the planes' size).
+    n: usize,
+    /// The layer plane block ([`LAYER_PLANES`], carved by [`Run::planes`]) and the stage
+    /// region after it.
+    block: &'a mut [u8],
     report: Report,
+}
+
+/// The layer plane block, carved: the working image and the layer's own edges, then the
+/// rest of the block (`tail`: fused edges, labels, edge ids and the stage region, see
+/// [`split_tail`]).
+struct Planes<'b> {
+    rgb: &'b mut [[u8; 3]],
+    own: &'b mut [u16],
+    tail: &'b mut [u8],
+}
+
+/// The fused edges, superpixel labels, atomic-edge ids (`n` each) and the stage region of a
+/// [`Planes::tail`].
+#[allow(clippy::type_complexity)]
+fn split_tail(
+    tail: &mut [u8],
+    n: usize,
+) -> Result<(&mut [u16], &mut [u16], &mut [u16], &mut [u8]), Error> {
+    let mut a = Arena::new(tail);
+    let fused = a.take_uncleared(n)?;
+    let labels = a.take_uncleared(n)?;
+    let edge_id = a.take_uncleared(n)?;
+    Ok((fused, labels, edge_id, a.rest()))
 }
 
 /// A layer's crop of the frame at its working scale.
@@ -556,6 +684,20 @@ fn working_image(
     Ok(())
 }
 
+/// The layer plane block `block` carved for planes of `n` pixels (the same places every
+/// time: the planes keep their contents between calls unless a stage over the whole block
+/// overwrote them).
+fn carve(block: &mut [u8], n: usize) -> Result<Planes<'_>, Error> {
+    let mut a = Arena::new(block);
+    let rgb = a.take_uncleared(n)?;
+    let own = a.take_uncleared(n)?;
+    Ok(Planes {
+        rgb,
+        own,
+        tail: a.rest(),
+    })
+}
+
 impl Run<'_, '_> {
     /// Working image and own edges of layer `k`, added to the fusion sum.
     fn layer_edges(
@@ -567,8 +709,9 @@ impl Run<'_, '_> {
         let layer = self.models.config.layers()[k];
         let (ww, wh) = layer.working_size();
         let n = ww * wh;
-        working_image(rgb, &layer, self.rgb)?;
-        let img = ImageView::new(&self.rgb[..n], ww, wh)?;
+        let planes = carve(&mut *self.block, self.n)?;
+        working_image(rgb, &layer, planes.rgb)?;
+        let img = ImageView::new(&planes.rgb[..n], ww, wh)?;
         observe(&Stage::LayerImage {
             layer: k,
             frame: layer,
@@ -578,22 +721,23 @@ impl Run<'_, '_> {
             // At the frame's scale a layer's edges are those of R_1 inside its rectangle
             // (up to the forest's border context): cut, not recomputed.
             Some(shared) if layer.shift == 0 => {
-                fusion::cut(shared, self.shared_rect, layer.rect, &mut self.own[..n])?
+                fusion::cut(shared, self.shared_rect, layer.rect, &mut planes.own[..n])?
             }
+            // The fused, label and edge-id planes are free while the edges are computed.
             _ => edges::detect(
                 &self.models.edges,
                 &self.cfg.edges,
                 img,
-                self.stage,
-                self.own,
+                &mut *planes.tail,
+                &mut *planes.own,
             )?,
         }
-        let own = ImageView::new(&self.own[..n], ww, wh)?;
+        let own = ImageView::new(&planes.own[..n], ww, wh)?;
         observe(&Stage::LayerEdges {
             layer: k,
             edges: own,
         });
-        let tmp = Arena::new(&mut *self.stage).take::<u16>(fusion::scratch_elems(&layer))?;
+        let tmp = Arena::new(&mut *planes.tail).take::<u16>(fusion::scratch_elems(&layer))?;
         fusion::accumulate(self.acc, self.base, &layer, own, tmp)
     }
 
@@ -608,24 +752,26 @@ impl Run<'_, '_> {
         let layer = self.models.config.layers()[k];
         let (ww, wh) = layer.working_size();
         let n = ww * wh;
-        fusion::extract(self.acc, self.base, &layer, self.fused)?;
-        let fused = ImageView::new(&self.fused[..n], ww, wh)?;
+        let Planes { rgb, own, tail } = carve(&mut *self.block, self.n)?;
+        let (fused_plane, labels_plane, id_plane, stage) = split_tail(tail, self.n)?;
+        fusion::extract(self.acc, self.base, &layer, fused_plane)?;
+        let fused = ImageView::new(&fused_plane[..n], ww, wh)?;
         observe(&Stage::Fused {
             layer: k,
             edges: fused,
         });
         if self.models.config.plain_edges {
-            self.occ[..n].copy_from_slice(&self.fused[..n]);
+            self.occ[..n].copy_from_slice(&fused_plane[..n]);
             return self.search(k, search, observe);
         }
-        let img = ImageView::new(&self.rgb[..n], ww, wh)?;
+        let img = ImageView::new(&rgb[..n], ww, wh)?;
         // Superpixels of about the same size in every layer: the far layers' small
         // obstacles need small regions as much as the near ones.
         let sp = SuperpixelConfig {
             k: superpixel_count(self.cfg, n),
             ..self.cfg.superpixels
         };
-        let regions = superpixels::segment(&sp, img, fused, self.stage, &mut self.labels[..n])?;
+        let regions = superpixels::segment(&sp, img, fused, &mut *stage, &mut labels_plane[..n])?;
         if regions > self.cfg.max_regions {
             return Err(Error::BufferTooSmall {
                 needed: regions,
@@ -633,7 +779,7 @@ impl Run<'_, '_> {
             });
         }
         self.report.regions[k] = regions;
-        let labels = ImageView::new(&self.labels[..n], ww, wh)?;
+        let labels = ImageView::new(&labels_plane[..n], ww, wh)?;
         observe(&Stage::Superpixels {
             layer: k,
             labels,
@@ -643,14 +789,14 @@ impl Run<'_, '_> {
             labels,
             regions,
             fused,
-            self.stage,
-            &mut self.edge_id[..n],
+            &mut *stage,
+            &mut id_plane[..n],
             self.table,
         )?;
         self.report.atomic_edges[k] = count.count;
         self.report.atomic_edge_overflow += count.overflow;
         let table = &self.table[..count.count];
-        let edge_id = ImageView::new(&self.edge_id[..n], ww, wh)?;
+        let edge_id = ImageView::new(&id_plane[..n], ww, wh)?;
         observe(&Stage::AtomicEdges {
             layer: k,
             edge_id,
@@ -658,7 +804,7 @@ impl Run<'_, '_> {
         });
         // The features live in the stage region, ahead of the stage's own scratch: the
         // classifier reads them once, right after.
-        let mut arena = Arena::new(&mut *self.stage);
+        let mut arena = Arena::new(&mut *stage);
         let feats: &mut [[i32; occlusion::FEATURES]] = arena.take(count.count)?;
         let tmp = arena.rest();
         occlusion::features(img, fused, labels, regions, edge_id, table, tmp, feats)?;
@@ -683,12 +829,12 @@ impl Run<'_, '_> {
                 // (the finest level of an ultrametric contour map), F = O² + (1 − O)·U.
                 // `own` and `orient` are free here: the layer's own edges are in the sum,
                 // and the orientation is computed from the result.
-                let ids = &self.edge_id[..n];
+                let ids = &id_plane[..n];
                 for (((o, u), &id), &e) in self.orient[..n]
                     .iter_mut()
-                    .zip(self.own[..n].iter_mut())
+                    .zip(own[..n].iter_mut())
                     .zip(ids)
-                    .zip(&self.fused[..n])
+                    .zip(&fused_plane[..n])
                 {
                     let s = (id as usize)
                         .checked_sub(1)
@@ -704,13 +850,13 @@ impl Run<'_, '_> {
                         edge_id,
                         regions,
                         &self.table[..count.count],
-                        self.stage,
-                        &mut self.own[..n],
+                        &mut *stage,
+                        &mut own[..n],
                     )?;
                 }
                 occlusion::fuse_with_ucm(
                     ImageView::new(&self.orient[..n], ww, wh)?,
-                    ImageView::new(&self.own[..n], ww, wh)?,
+                    ImageView::new(&own[..n], ww, wh)?,
                     &mut self.occ[..n],
                 )?;
             }
@@ -730,11 +876,13 @@ impl Run<'_, '_> {
         let n = ww * wh;
         let occ = ImageView::new(&self.occ[..n], ww, wh)?;
         observe(&Stage::Occlusion { layer: k, map: occ });
-        merge_occlusion(self.frame_occ, self.base, &layer, occ, self.stage)?;
+        // The working image, own, fused, label and edge-id planes are free from here on: the
+        // stages below work over the whole block.
+        merge_occlusion(self.frame_occ, self.base, &layer, occ, self.block)?;
         if !search {
             return Ok(());
         }
-        orient::orientation(occ, self.stage, &mut self.orient[..n])?;
+        orient::orientation(occ, self.block, &mut self.orient[..n])?;
         let orient = ImageView::new(&self.orient[..n], ww, wh)?;
         let found: ProposalCount = edge_boxes::propose(
             &self.cfg.edge_boxes,
@@ -742,7 +890,7 @@ impl Run<'_, '_> {
             orient,
             &layer,
             Some(&self.models.prior.for_layer(k)),
-            self.stage,
+            self.block,
             self.props,
         )?;
         self.report.layer_proposal_overflow += found.overflow;
@@ -967,7 +1115,8 @@ pub fn detect(
             got: out.boxes.len(),
         });
     }
-    let needed = scratch_len(models, cfg);
+    let layout = scratch_layout(models, cfg);
+    let needed = layout.total();
     if scratch.len() < needed {
         return Err(Error::BufferTooSmall {
             needed,
@@ -980,48 +1129,62 @@ pub fn detect(
     let n = largest_layer(c);
     let e = cfg.max_atomic_edges;
     let sharing = shared_layer(c).and_then(|k| layers.get(k)).copied();
+    let mut shared = match sharing {
+        Some(l) => Some(arena.take::<u16>(l.rect.w as usize * l.rect.h as usize)?),
+        None => None,
+    };
+    let rest = arena.rest();
+    // First the shared layer's edges, over everything after them: its working image at the
+    // end, the edge detector's scratch before it. Nothing else is in use yet.
+    if let (Some(shared), Some(near)) = (shared.as_deref_mut(), sharing.as_ref()) {
+        let (bw, bh) = (near.rect.w as usize, near.rect.h as usize);
+        let img_bytes = bw * bh * core::mem::size_of::<[u8; 3]>();
+        let split = rest
+            .len()
+            .checked_sub(img_bytes)
+            .ok_or(Error::BufferTooSmall {
+                needed: img_bytes,
+                got: rest.len(),
+            })?;
+        let (ed_scratch, img_buf) = rest.split_at_mut(split);
+        let img_px: &mut [[u8; 3]] = Arena::new(img_buf).take_uncleared(bw * bh)?;
+        working_image(rgb, near, img_px)?;
+        let img = ImageView::new(&*img_px, bw, bh)?;
+        edges::detect(&models.edges, &cfg.edges, img, ed_scratch, shared)?;
+        observe(&Stage::SharedEdges {
+            edges: ImageView::new(&*shared, bw, bh)?,
+        });
+    }
+    // Then the rest of the frame's layout over the same bytes (zeroed where it must be).
+    let mut arena = Arena::new(rest);
     let mut run = Run {
         models,
         cfg,
         base,
         acc: arena.take(base.w as usize * base.h as usize)?,
-        shared: match sharing {
-            Some(l) => Some(arena.take(l.rect.w as usize * l.rect.h as usize)?),
-            None => None,
-        },
+        shared,
         shared_rect: sharing.map_or(Rect::default(), |l| l.rect),
         frame_occ: arena.take(base.area() as usize)?,
         pool: arena.take(cfg.max_proposals)?,
         pooled: 0,
         props: arena.take(cfg.proposals_per_layer)?,
-        rgb: arena.take(n)?,
-        own: arena.take(n)?,
-        fused: arena.take(n)?,
-        labels: arena.take(n)?,
-        edge_id: arena.take(n)?,
         occ: arena.take(n)?,
         orient: arena.take(n)?,
         table: arena.take(e)?,
         edge_scores: arena.take(e)?,
-        stage: &mut [],
+        n,
+        block: &mut [],
         report: Report::default(),
     };
     let box_features: &mut [[i32; PROPOSAL_FEATURES]] = arena.take(cfg.max_proposals)?;
     let box_scores: &mut [u16] = arena.take(cfg.max_proposals)?;
-    // Every stage carves its own zeroed buffers from this region (or writes before it
-    // reads), and each layer's stages find the previous ones' data in it anyway.
-    run.stage = arena.take_uncleared(stage_len(&scratch_parts(models, cfg)))?;
+    // The planes start zeroed; every stage carves its own zeroed buffers from the stage
+    // region (or writes before it reads).
+    let block: &mut [u8] = arena.take_uncleared(layout.planes + layout.stage)?;
+    block[..layout.planes].fill(0);
+    run.block = block;
 
     let search = proposals.is_none();
-    if let (Some(shared), Some(near)) = (run.shared.as_deref_mut(), sharing.as_ref()) {
-        let (bw, bh) = (near.rect.w as usize, near.rect.h as usize);
-        working_image(rgb, near, run.rgb)?;
-        let img = ImageView::new(&run.rgb[..bw * bh], bw, bh)?;
-        edges::detect(&models.edges, &cfg.edges, img, run.stage, shared)?;
-        observe(&Stage::SharedEdges {
-            edges: ImageView::new(&*shared, bw, bh)?,
-        });
-    }
     for k in (0..layers.len()).rev() {
         run.layer_edges(rgb, k, observe)?;
         if c.fusion == FusionMode::FarToNear {
@@ -1030,7 +1193,7 @@ pub fn detect(
     }
     if c.fusion == FusionMode::FullCrop {
         for (k, layer) in layers.iter().enumerate().rev() {
-            working_image(rgb, layer, run.rgb)?;
+            working_image(rgb, layer, carve(&mut *run.block, run.n)?.rgb)?;
             run.layer_rest(k, search, observe)?;
         }
     }
@@ -1040,7 +1203,8 @@ pub fn detect(
     }
     // The frame occlusion map at the frame's size, in the stage region from here on (the
     // stages below carve theirs from what follows it): 0 outside R_1.
-    let mut arena = Arena::new(&mut *run.stage);
+    // Every layer plane is free now: the last stages work over the whole block.
+    let mut arena = Arena::new(&mut *run.block);
     let full: &mut [u16] = arena.take(w * h)?;
     let rest = arena.rest();
     let bw = base.w as usize;

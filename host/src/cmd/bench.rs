@@ -8,7 +8,7 @@ use clap::Args as ClapArgs;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
-use tod_core::detector::{self, DetectorConfig, Models, Output, Stage};
+use tod_core::detector::{self, DetectorConfig, Models, Output, Reuse, Stage};
 use tod_core::prob_map::ScoredBox;
 use tod_core::ImageView;
 
@@ -145,26 +145,42 @@ pub fn run(args: Args) -> Result<()> {
     );
     let mut parts = detector::scratch_parts(&models, &cfg).to_vec();
     parts.sort_by(|a, b| b.bytes.cmp(&a.bytes).then(a.name.cmp(b.name)));
+    let layout = detector::scratch_layout(&models, &cfg);
     let mib = |b: usize| b as f64 / (1 << 20) as f64;
-    let held: usize = parts.iter().filter(|p| !p.stage).map(|p| p.bytes).sum();
-    let region = parts
-        .iter()
-        .filter(|p| p.stage)
-        .map(|p| p.bytes)
-        .max()
-        .unwrap_or(0);
-    for (stage, title, total) in [
-        (false, "held for the whole frame", held),
-        (
-            true,
-            "stage region, the largest of (one stage at a time)",
-            region,
-        ),
-    ] {
-        println!("{title}: {:.2} MiB", mib(total));
-        for p in parts.iter().filter(|p| p.stage == stage && p.bytes > 0) {
-            println!("  {:<46} {:>8.2}", p.name, mib(p.bytes));
+    let list = |keep: &dyn Fn(&detector::ScratchPart) -> bool| {
+        for p in parts.iter().filter(|p| keep(p) && p.bytes > 0) {
+            let over = match p.reuse {
+                Reuse::Tail => " (+ fused, label, edge-id planes)",
+                Reuse::Planes => " (+ all layer planes)",
+                _ => "",
+            };
+            let name = format!("{}{over}", p.name);
+            println!("  {name:<62} {:>8.2}", mib(p.bytes));
         }
-    }
+    };
+    println!(
+        "shared edges, first in the scratch: {:.2} MiB",
+        mib(layout.shared)
+    );
+    println!(
+        "then, before anything else is held: {:.2} MiB",
+        mib(layout.shared_stage)
+    );
+    list(&|p| p.reuse == Reuse::Frame);
+    println!(
+        "or, for the rest of the frame: {:.2} MiB = held {:.2} + layer planes {:.2} + stage region {:.2}",
+        mib(layout.held + layout.planes + layout.stage),
+        mib(layout.held),
+        mib(layout.planes),
+        mib(layout.stage)
+    );
+    println!("held for the whole frame:");
+    list(&|p| p.reuse == Reuse::Held);
+    println!("layer planes (one block):");
+    list(&|p| p.reuse == Reuse::Plane);
+    println!(
+        "stages, one at a time (the region is the largest need beyond the planes it may use):"
+    );
+    list(&|p| p.stage && p.reuse != Reuse::Frame);
     Ok(())
 }
