@@ -167,8 +167,10 @@ impl Default for DetectorConfig {
             // 16 x 16 pixels: tiny far obstacles (10-20 px) still get their own regions.
             superpixel_area: 256,
             max_regions: 8192,
-            // About 3 atomic edges per region in a planar adjacency graph.
-            max_atomic_edges: 32768,
+            // About 3 atomic edges per region in a planar adjacency graph: the shipped
+            // bundle's layers have at most 7.5 k on 140 synthetic frames (about 3000
+            // regions), 4.5 k on the real frames; more are counted, not dropped silently.
+            max_atomic_edges: 16384,
             // The release's maxBoxes is 1e4 per call; 2000 per layer keep the regressor's
             // work bounded and are more than the 1000 the evaluation ranks.
             proposals_per_layer: 2000,
@@ -369,10 +371,12 @@ pub enum Reuse {
     /// The stage region and the fused, label and edge-id planes (free while a layer's edges
     /// are computed and summed).
     Tail,
-    /// The stage region and every layer plane (free from the occlusion map on, and after the
-    /// last layer).
+    /// The stage region and every layer plane but the occlusion map and the orientation
+    /// (free once the occlusion map is made: its merge, the orientation and Edge Boxes).
     Planes,
-    /// Everything but the shared edges and their working image: the shared layer's edges are
+    /// The stage region and every layer plane (free after the last layer).
+    All,
+    /// Everything but the shared edges (and the frame it reads): the shared layer's edges are
     /// computed first, before anything else is held.
     Frame,
 }
@@ -395,13 +399,19 @@ pub struct ScratchPart {
 pub const SCRATCH_PARTS: usize = 28;
 
 /// The layer planes that lie, in this order, in one block ahead of the stage region: the
-/// working image, the layer's own edges, its fused edges, superpixel labels and atomic-edge
-/// ids. The occlusion map and the orientation are held apart (Edge Boxes reads them while it
-/// works over the block).
-pub const LAYER_PLANES: usize = 5;
+/// occlusion map and the orientation (first, so that Edge Boxes can read them while it works
+/// over the rest), the working image, the layer's own edges, its fused edges, superpixel
+/// labels and atomic-edge ids.
+pub const LAYER_PLANES: usize = 7;
 
 /// Bytes of the layer plane block for layers of at most `n` working pixels.
 const fn planes_len(n: usize) -> usize {
+    2 * bytes_for::<u16>(n) + free_planes_len(n)
+}
+
+/// Bytes of the planes after the occlusion map and the orientation (the [`Reuse::Planes`]
+/// credit).
+const fn free_planes_len(n: usize) -> usize {
     bytes_for::<[u8; 3]>(n) + 4 * bytes_for::<u16>(n)
 }
 
@@ -421,7 +431,7 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
         .map_or(0, |l| bytes_for::<u16>(fusion::scratch_elems(l)));
     let shared_edges = sharing.and_then(|k| c.layers().get(k)).map_or(0, |l| {
         let (w, h) = l.working_size();
-        bytes_for::<[u8; 3]>(w * h) + edges::detect_scratch_len(&cfg.edges, w, h)
+        edges::detect_scratch_len(&cfg.edges, w, h)
     });
     let n = largest_layer(c);
     let e = cfg.max_atomic_edges;
@@ -476,8 +486,6 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
             bytes_for::<Proposal>(cfg.proposals_per_layer),
             Held,
         ),
-        part("layer occlusion map", bytes_for::<u16>(n), Held),
-        part("layer orientation", bytes_for::<u16>(n), Held),
         part("atomic edge table", bytes_for::<AtomicEdge>(e), Held),
         part("atomic edge scores", bytes_for::<u16>(e), Held),
         part(
@@ -486,16 +494,14 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
             Held,
         ),
         part("proposal scores", bytes_for::<u16>(cfg.max_proposals), Held),
+        part("layer occlusion map", bytes_for::<u16>(n), Plane),
+        part("layer orientation", bytes_for::<u16>(n), Plane),
         part("layer working image", bytes_for::<[u8; 3]>(n), Plane),
         part("layer edges", bytes_for::<u16>(n), Plane),
         part("layer fused edges", bytes_for::<u16>(n), Plane),
         part("layer superpixel labels", bytes_for::<u16>(n), Plane),
         part("layer atomic edge ids", bytes_for::<u16>(n), Plane),
-        part(
-            "edge detector, shared layer (with its working image)",
-            shared_edges,
-            Frame,
-        ),
+        part("edge detector, shared layer", shared_edges, Frame),
         part("edge detector", layer[0], Tail),
         part("superpixels", layer[1], Stage),
         part("atomic edges", layer[2], Stage),
@@ -512,12 +518,12 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
                     c.height,
                     c.layers().first().map_or(Rect::default(), |l| l.rect),
                 ),
-            Planes,
+            All,
         ),
         part(
             "ranking",
             bytes_for::<u16>(frame) + prob_map::rank_scratch_len(cfg.max_proposals),
-            Planes,
+            All,
         ),
         part(
             "background, dense image, probability map",
@@ -525,7 +531,7 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
                 + bytes_for::<u32>(triangle::scratch_len(c.width, cfg.background_radius))
                     .max(prob_map::map_scratch_len(c.width, c.height))
                     .max(background_scratch_len(models, cfg)),
-            Planes,
+            All,
         ),
     ]
 }
@@ -550,7 +556,7 @@ pub fn shared_layer(c: &PipelineConfig) -> Option<usize> {
 pub struct ScratchLayout {
     /// Bytes of the shared edges (0 without a shared layer).
     pub shared: usize,
-    /// Bytes the shared layer's edge detector and its working image need after them.
+    /// Bytes the shared layer's edge detector needs after them.
     pub shared_stage: usize,
     /// Bytes held for the frame besides the shared edges and the layer planes.
     pub held: usize,
@@ -577,7 +583,7 @@ impl ScratchLayout {
 pub fn scratch_layout(models: &Models<'_>, cfg: &DetectorConfig) -> ScratchLayout {
     let parts = scratch_parts(models, cfg);
     let n = largest_layer(&models.config);
-    let (planes, tail) = (planes_len(n), tail_planes_len(n));
+    let (planes, free, tail) = (planes_len(n), free_planes_len(n), tail_planes_len(n));
     let mut layout = ScratchLayout {
         shared: 0,
         shared_stage: 0,
@@ -593,7 +599,8 @@ pub fn scratch_layout(models: &Models<'_>, cfg: &DetectorConfig) -> ScratchLayou
             Reuse::Frame => layout.shared_stage = p.bytes,
             Reuse::Stage => layout.stage = layout.stage.max(p.bytes),
             Reuse::Tail => layout.stage = layout.stage.max(p.bytes.saturating_sub(tail)),
-            Reuse::Planes => layout.stage = layout.stage.max(p.bytes.saturating_sub(planes)),
+            Reuse::Planes => layout.stage = layout.stage.max(p.bytes.saturating_sub(free)),
+            Reuse::All => layout.stage = layout.stage.max(p.bytes.saturating_sub(planes)),
         }
     }
     layout
@@ -621,23 +628,22 @@ struct Run<'m, 'a> {
     /// Pooled proposals B^f and how many are in use.
     pool: &'a mut [Proposal],
     pooled: usize,
-    occ: &'a mut [u16],
-    orient: &'a mut [u16],
     table: &'a mut [AtomicEdge],
     edge_scores: &'a mut [u16],
     props: &'a mut [Proposal],
     /// Pixels of the largest working image (the planes' size).
     n: usize,
-    /// The layer plane block ([`LAYER_PLANES`], carved by [`Run::planes`]) and the stage
-    /// region after it.
+    /// The layer plane block (carved by [`carve`]) and the stage region after it.
     block: &'a mut [u8],
     report: Report,
 }
 
-/// The layer plane block, carved: the working image and the layer's own edges, then the
-/// rest of the block (`tail`: fused edges, labels, edge ids and the stage region, see
-/// [`split_tail`]).
+/// The layer plane block, carved: the occlusion map and the orientation, the working image
+/// and the layer's own edges, then the rest of the block (`tail`: fused edges, labels, edge
+/// ids and the stage region, see [`split_tail`]).
 struct Planes<'b> {
+    occ: &'b mut [u16],
+    orient: &'b mut [u16],
     rgb: &'b mut [[u8; 3]],
     own: &'b mut [u16],
     tail: &'b mut [u8],
@@ -689,9 +695,13 @@ fn working_image(
 /// overwrote them).
 fn carve(block: &mut [u8], n: usize) -> Result<Planes<'_>, Error> {
     let mut a = Arena::new(block);
+    let occ = a.take_uncleared(n)?;
+    let orient = a.take_uncleared(n)?;
     let rgb = a.take_uncleared(n)?;
     let own = a.take_uncleared(n)?;
     Ok(Planes {
+        occ,
+        orient,
         rgb,
         own,
         tail: a.rest(),
@@ -752,7 +762,13 @@ impl Run<'_, '_> {
         let layer = self.models.config.layers()[k];
         let (ww, wh) = layer.working_size();
         let n = ww * wh;
-        let Planes { rgb, own, tail } = carve(&mut *self.block, self.n)?;
+        let Planes {
+            occ,
+            orient,
+            rgb,
+            own,
+            tail,
+        } = carve(&mut *self.block, self.n)?;
         let (fused_plane, labels_plane, id_plane, stage) = split_tail(tail, self.n)?;
         fusion::extract(self.acc, self.base, &layer, fused_plane)?;
         let fused = ImageView::new(&fused_plane[..n], ww, wh)?;
@@ -761,7 +777,7 @@ impl Run<'_, '_> {
             edges: fused,
         });
         if self.models.config.plain_edges {
-            self.occ[..n].copy_from_slice(&fused_plane[..n]);
+            occ[..n].copy_from_slice(&fused_plane[..n]);
             return self.search(k, search, observe);
         }
         let img = ImageView::new(&rgb[..n], ww, wh)?;
@@ -819,10 +835,10 @@ impl Run<'_, '_> {
         occlusion::score(model, feats, scores)?;
         match self.cfg.occlusion_blend {
             OcclusionBlend::Product => {
-                occlusion::occlusion_map(fused, edge_id, scores, &mut self.occ[..n])?;
+                occlusion::occlusion_map(fused, edge_id, scores, &mut occ[..n])?;
                 // The release normalises its map by the maximum: the proposal thresholds
                 // are relative to the strongest occlusion edge of the layer.
-                fusion::normalise_max(&mut self.occ[..n]);
+                fusion::normalise_max(&mut occ[..n]);
             }
             OcclusionBlend::Release => {
                 // O = the edge's score on its pixels, U = the boundary's fused strength
@@ -830,7 +846,7 @@ impl Run<'_, '_> {
                 // `own` and `orient` are free here: the layer's own edges are in the sum,
                 // and the orientation is computed from the result.
                 let ids = &id_plane[..n];
-                for (((o, u), &id), &e) in self.orient[..n]
+                for (((o, u), &id), &e) in orient[..n]
                     .iter_mut()
                     .zip(own[..n].iter_mut())
                     .zip(ids)
@@ -855,16 +871,16 @@ impl Run<'_, '_> {
                     )?;
                 }
                 occlusion::fuse_with_ucm(
-                    ImageView::new(&self.orient[..n], ww, wh)?,
+                    ImageView::new(&orient[..n], ww, wh)?,
                     ImageView::new(&own[..n], ww, wh)?,
-                    &mut self.occ[..n],
+                    &mut occ[..n],
                 )?;
             }
         }
         self.search(k, search, observe)
     }
 
-    /// The layer's occlusion map (in `self.occ`) into the frame map, and its proposals.
+    /// The layer's occlusion map (in its plane) into the frame map, and its proposals.
     fn search(
         &mut self,
         k: usize,
@@ -874,23 +890,29 @@ impl Run<'_, '_> {
         let layer = self.models.config.layers()[k];
         let (ww, wh) = layer.working_size();
         let n = ww * wh;
-        let occ = ImageView::new(&self.occ[..n], ww, wh)?;
-        observe(&Stage::Occlusion { layer: k, map: occ });
         // The working image, own, fused, label and edge-id planes are free from here on: the
-        // stages below work over the whole block.
-        merge_occlusion(self.frame_occ, self.base, &layer, occ, self.block)?;
+        // stages below work over the rest of the block.
+        let (occ_plane, orient_plane, rest) = {
+            let mut a = Arena::new(&mut *self.block);
+            let occ: &mut [u16] = a.take_uncleared(self.n)?;
+            let orient: &mut [u16] = a.take_uncleared(self.n)?;
+            (occ, orient, a.rest())
+        };
+        let occ = ImageView::new(&occ_plane[..n], ww, wh)?;
+        observe(&Stage::Occlusion { layer: k, map: occ });
+        merge_occlusion(self.frame_occ, self.base, &layer, occ, &mut *rest)?;
         if !search {
             return Ok(());
         }
-        orient::orientation(occ, self.block, &mut self.orient[..n])?;
-        let orient = ImageView::new(&self.orient[..n], ww, wh)?;
+        orient::orientation(occ, &mut *rest, &mut orient_plane[..n])?;
+        let orient = ImageView::new(&orient_plane[..n], ww, wh)?;
         let found: ProposalCount = edge_boxes::propose(
             &self.cfg.edge_boxes,
             occ,
             orient,
             &layer,
             Some(&self.models.prior.for_layer(k)),
-            self.block,
+            rest,
             self.props,
         )?;
         self.report.layer_proposal_overflow += found.overflow;
@@ -1134,23 +1156,12 @@ pub fn detect(
         None => None,
     };
     let rest = arena.rest();
-    // First the shared layer's edges, over everything after them: its working image at the
-    // end, the edge detector's scratch before it. Nothing else is in use yet.
+    // First the shared layer's edges, over everything after them (nothing else is in use
+    // yet). It is at the frame's scale: its working image is the frame's crop, read in place.
     if let (Some(shared), Some(near)) = (shared.as_deref_mut(), sharing.as_ref()) {
         let (bw, bh) = (near.rect.w as usize, near.rect.h as usize);
-        let img_bytes = bw * bh * core::mem::size_of::<[u8; 3]>();
-        let split = rest
-            .len()
-            .checked_sub(img_bytes)
-            .ok_or(Error::BufferTooSmall {
-                needed: img_bytes,
-                got: rest.len(),
-            })?;
-        let (ed_scratch, img_buf) = rest.split_at_mut(split);
-        let img_px: &mut [[u8; 3]] = Arena::new(img_buf).take_uncleared(bw * bh)?;
-        working_image(rgb, near, img_px)?;
-        let img = ImageView::new(&*img_px, bw, bh)?;
-        edges::detect(&models.edges, &cfg.edges, img, ed_scratch, shared)?;
+        let img = rgb.crop(near.rect)?;
+        edges::detect(&models.edges, &cfg.edges, img, &mut *rest, shared)?;
         observe(&Stage::SharedEdges {
             edges: ImageView::new(&*shared, bw, bh)?,
         });
@@ -1168,8 +1179,6 @@ pub fn detect(
         pool: arena.take(cfg.max_proposals)?,
         pooled: 0,
         props: arena.take(cfg.proposals_per_layer)?,
-        occ: arena.take(n)?,
-        orient: arena.take(n)?,
         table: arena.take(e)?,
         edge_scores: arena.take(e)?,
         n,

@@ -59,9 +59,9 @@
 //! pre-refinement score; windows pushed out of a full heap count as overflow, as do kept boxes
 //! beyond `out.len()`.
 //!
-//! Memory ([`scratch_len`]): per working pixel 3 u32 (labels, chain stack / pixel lists then
-//! the column jump table, raw group masses then the row jump table) and 2 u32 integral images,
-//! 20 bytes, so **20 MB per Mpixel**, plus per group (`max_groups`, default 16384: 1.5 MB) 92
+//! Memory ([`scratch_len`]): per working pixel 4 u32 (labels; chain stack / pixel lists, then
+//! the row and column jump tables as u16; raw group masses, then the group-magnitude integral
+//! image; the pixel-magnitude integral image), 16 bytes, so **16 MB per Mpixel**, plus per group (`max_groups`, default 8192: 0.75 MB) 92
 //! bytes, 8 bytes per affinity link (`max_affinities`, default 2^17: 1.0 MB), 24 bytes per
 //! candidate (the box, and its place in the area-sorted list the NMS searches) and 8 per
 //! perimeter length.
@@ -111,7 +111,7 @@ pub struct EdgeBoxConfig {
     /// Affinity links and path products below this are cut, **u16 Q0.16** (0.05 = 3277): an
     /// implementation bound that keeps propagation short; a cut path changes a weight by < 5 %.
     pub min_affinity: u16,
-    /// Most edge groups per layer (16384; the shipped bundle's layers form at most 2.4 k on
+    /// Most edge groups per layer (8192; the shipped bundle's layers form at most 2.4 k on
     /// 140 synthetic frames, the plain-edge baseline 3.7 k): bounds memory. Groups past it, in
     /// raster order of their first pixel, are left ungrouped and counted
     /// ([`ProposalCount::groups_dropped`]).
@@ -144,7 +144,7 @@ impl Default for EdgeBoxConfig {
             gamma: 2,
             kappa_halves: 3,
             min_affinity: 3277,
-            max_groups: 1 << 14,
+            max_groups: 1 << 13,
             max_affinities: 1 << 17,
             max_candidates: 10_000,
             tight: true,
@@ -254,7 +254,7 @@ pub fn scratch_len(config: &EdgeBoxConfig, width: usize, height: usize, capacity
     let n = width * height;
     let ni = (width + 1) * (height + 1);
     let g = group_cap(config, n) + 1;
-    3 * bytes_for::<u32>(n + 1)
+    2 * bytes_for::<u32>(n + 1)
         + 2 * bytes_for::<u32>(ni)
         + bytes_for::<Group>(g)
         + bytes_for::<Acc>(g)
@@ -372,11 +372,11 @@ struct Scorer<'s> {
     h: usize,
     lab: &'s [u32],
     /// Per pixel: the column of the first label-run start at or right of it in its row
-    /// (`u32::MAX` if none); a run start is a labelled pixel whose left neighbour differs.
-    nr: &'s [u32],
+    /// (`u16::MAX` if none); a run start is a labelled pixel whose left neighbour differs.
+    nr: &'s [u16],
     /// Per pixel, column-major (index `x·h + y`): the row of the first label-run start at or
-    /// below it in its column (`u32::MAX` if none).
-    nd: &'s [u32],
+    /// below it in its column (`u16::MAX` if none).
+    nd: &'s [u16],
     groups: &'s [Group],
     links: &'s [Link],
     gi: &'s [u32],
@@ -536,7 +536,7 @@ impl Scorer<'_> {
                 }
             }
             while x < x1 {
-                x = self.nr.get(row + x + 1).copied().unwrap_or(u32::MAX) as usize;
+                x = usize::from(self.nr.get(row + x + 1).copied().unwrap_or(u16::MAX));
                 if x > x1 {
                     break;
                 }
@@ -563,7 +563,7 @@ impl Scorer<'_> {
                     }
                 }
                 while y + 1 < y1 {
-                    y = self.nd.get(x * self.h + y + 1).copied().unwrap_or(u32::MAX) as usize;
+                    y = usize::from(self.nd.get(x * self.h + y + 1).copied().unwrap_or(u16::MAX));
                     if y >= y1 {
                         break;
                     }
@@ -774,7 +774,8 @@ pub fn propose(
     let mut arena = Arena::new(scratch);
     let lab: &mut [u32] = arena.take(n + 1)?;
     let stack: &mut [u32] = arena.take(n + 1)?;
-    let rmass: &mut [u32] = arena.take(n + 1)?;
+    // Sized for the group-magnitude integral image it becomes once the masses are done with.
+    let rmass: &mut [u32] = arena.take((w + 1) * (h + 1))?;
     let e = |i: usize| edges.get(i % w, i / w).unwrap_or(0);
     let exy = |x: usize, y: usize| edges.get(x, y).unwrap_or(0);
     let oxy = |x: usize, y: usize| orient.get(x, y).unwrap_or(0);
@@ -1018,17 +1019,17 @@ pub fn propose(
     // Links past the capacity were left out (those groups look less connected); counted.
     let links_dropped = needed_links - nl;
 
-    // Run-start jump tables for the ring scans (the raw masses and pixel lists are done with).
-    let nr = rmass;
-    let nd = stack;
+    // Run-start jump tables for the ring scans, both in the pixel lists' memory (done with);
+    // sides are at most MAX_SIDE < u16::MAX, the "none" mark.
+    let (nr, nd) = bytemuck::cast_slice_mut::<u32, u16>(stack).split_at_mut(n + 1);
     for y in 0..h {
         let row = y * w;
-        let mut next = u32::MAX;
+        let mut next = u16::MAX;
         for x in (0..w).rev() {
             let p = row + x;
             let l = lab[p];
             if l != 0 && (x == 0 || lab[p - 1] != l) {
-                next = x as u32;
+                next = x as u16;
             }
             nr[p] = next;
         }
@@ -1041,23 +1042,25 @@ pub fn propose(
             let l = lab[p];
             let t = x * h + y;
             nd[t] = if l != 0 && (y == 0 || lab[p - w] != l) {
-                y as u32
+                y as u16
             } else if y + 1 < h {
                 nd[t + 1]
             } else {
-                u32::MAX
+                u16::MAX
             };
         }
     }
-    nr[n] = u32::MAX;
-    nd[n] = u32::MAX;
+    nr[n] = u16::MAX;
+    nd[n] = u16::MAX;
 
     // Integral images: group magnitudes at centroids, grouped pixel magnitudes.
     let w1 = w + 1;
     // Entries are magnitudes shifted right by `shift`; every entry and box sum is then at
     // most `total >> shift < 2^32` (a group's m never exceeds its pixels' sum).
     let shift = integral_shift(total);
-    let gi_img: &mut [u32] = arena.take(w1 * (h + 1))?;
+    // In the raw masses' memory (done with).
+    let gi_img: &mut [u32] = rmass;
+    gi_img.fill(0);
     // Row 0 and column 0 are zeroed here, every other entry is written below.
     let pi_img: &mut [u32] = arena.take_uncleared(w1 * (h + 1))?;
     pi_img.iter_mut().step_by(w1).for_each(|v| *v = 0);

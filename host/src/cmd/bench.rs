@@ -151,7 +151,8 @@ pub fn run(args: Args) -> Result<()> {
         for p in parts.iter().filter(|p| keep(p) && p.bytes > 0) {
             let over = match p.reuse {
                 Reuse::Tail => " (+ fused, label, edge-id planes)",
-                Reuse::Planes => " (+ all layer planes)",
+                Reuse::Planes => " (+ layer planes but occlusion, orientation)",
+                Reuse::All => " (+ all layer planes)",
                 _ => "",
             };
             let name = format!("{}{over}", p.name);
