@@ -173,7 +173,7 @@ fi
   echo "The variant with the nearest layer at half scale (\`--shifts -1,0,0,0\`), same frame:"
   echo
   echo '```'
-  grep -E "^(shared|L1 |frame |scratch|held|stage region)" "$OUT/bench-half.txt"
+  grep -E "^(shared|L1 |frame |scratch|then, |or, for)" "$OUT/bench-half.txt"
   echo '```'
   echo
   echo "That variant with the per-layer size prior (\`--shifts -1,0,0,0 --layer-prior\`, the"
