@@ -957,6 +957,14 @@ pub fn resize(src: ImageView<'_, u16>, dw: usize, dh: usize, dst: &mut [u16]) ->
         });
     }
     let (sw, sh) = (src.width(), src.height());
+    if (sw, sh) == (dw, dh) {
+        // At the same size every source position is a whole pixel (weights 1 and 0): the
+        // resampling is the identity, and the rows are copied.
+        for (d, r) in dst.chunks_exact_mut(dw.max(1)).zip(src.rows()) {
+            d.copy_from_slice(r);
+        }
+        return Ok(());
+    }
     // The same arithmetic as `bilinear`, with the column positions tabled per chunk of
     // columns and the row position computed once per row (no divisions per pixel). When a
     // chunk's source columns fit [`BLEND`], the two source rows are blended first:
@@ -1391,6 +1399,9 @@ mod tests {
             (1200, 3, 700, 5),
             (33, 17, 1031, 40),
             (1295, 6, 647, 3),
+            // Same size: copied.
+            (37, 11, 37, 11),
+            (1, 1, 1, 1),
         ] {
             let src: Vec<u16> = (0..sw * sh)
                 .map(|i| {
