@@ -1210,9 +1210,9 @@ pub fn detect(
     if models.occlusion.is_none() && !c.plain_edges {
         return Ok(report);
     }
-    // The frame occlusion map at the frame's size, in the stage region from here on (the
-    // stages below carve theirs from what follows it): 0 outside R_1.
-    // Every layer plane is free now: the last stages work over the whole block.
+    // Every layer plane is free now: the last stages work over the whole block. First the
+    // frame occlusion map at the frame's size (0 outside R_1); the stages below carve theirs
+    // from what follows it.
     let mut arena = Arena::new(&mut *run.block);
     let full: &mut [u16] = arena.take(w * h)?;
     let rest = arena.rest();
@@ -1280,13 +1280,35 @@ pub fn detect(
     // edges spread by a triangle filter, so pixels inside and near edge structure outrank
     // flat road.
     let mut arena = Arena::new(&mut *rest);
-    let background: &mut [u16] = arena.take(w * h)?;
+    // Every pixel is written below.
+    let background: &mut [u16] = arena.take_uncleared(w * h)?;
     let rest = arena.rest();
     {
-        let frame_occ = ImageView::new(&*full, w, h)?;
-        let tmp =
-            Arena::new(&mut *rest).take::<u32>(triangle::scratch_len(w, cfg.background_radius))?;
-        triangle::smooth(frame_occ, cfg.background_radius, tmp, background)?;
+        // The map is 0 outside R_1, so the smoothed map is 0 farther than the radius from it
+        // (the border is replicated, and the crop's border pixels are 0 like everything
+        // beyond them): only R_1 grown by the radius is filtered, the same integers.
+        let r = cfg.background_radius as u32;
+        let (x0, y0) = (base.x.saturating_sub(r), base.y.saturating_sub(r));
+        let x1 = (base.right() + u64::from(r)).min(w as u64) as u32;
+        let y1 = (base.bottom() + u64::from(r)).min(h as u64) as u32;
+        let crop = Rect::new(x0, y0, x1 - x0, y1 - y0);
+        let (cx, cy, cw, ch) = (x0 as usize, y0 as usize, crop.w as usize, crop.h as usize);
+        let src = ImageView::new(&*full, w, h)?.crop(crop)?;
+        let tmp = Arena::new(&mut *rest).take::<u32>(triangle::scratch_len(cw, r as usize))?;
+        triangle::smooth(src, r as usize, tmp, &mut background[..cw * ch])?;
+        // From packed rows to their place in the frame, last row first: a row only moves to
+        // higher addresses, never onto a row not yet moved.
+        for y in (0..ch).rev() {
+            background.copy_within(y * cw..(y + 1) * cw, (cy + y) * w + cx);
+        }
+        for (y, row) in background.chunks_exact_mut(w).enumerate() {
+            if (cy..cy + ch).contains(&y) {
+                row[..cx].fill(0);
+                row[cx + cw..].fill(0);
+            } else {
+                row.fill(0);
+            }
+        }
         // Spread over the whole background band, so its levels stay distinct.
         fusion::normalise_max(background);
     }
