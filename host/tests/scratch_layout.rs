@@ -1,0 +1,188 @@
+//! The detector's scratch layout (`detector::scratch_layout`) suffices for every kind of layer
+//! set: shared edges or not, layers at half, full and double scale, both fusion orders, plain
+//! edges. Each bundle runs on exactly `scratch_len` bytes filled with noise and on twice that
+//! filled with zeros, and must give the same bytes; one byte less is refused up front.
+
+use tod_core::bundle::Bundle;
+use tod_core::config::{Camera, FusionMode, PipelineConfig};
+use tod_core::detector::{self, DetectorConfig, Models, Output, Report};
+use tod_core::layers::LayerFrame;
+use tod_core::prob_map::ScoredBox;
+use tod_core::proposals::{SizeBand, PRIOR_TAG};
+use tod_core::{Error, ImageView, Rect};
+use tod_host::bundle::BundleWriter;
+use tod_host::synth::{self, config::SynthConfig, FrameId, Split};
+use tod_host::train::size_prior;
+
+const W: usize = 384;
+const H: usize = 192;
+
+/// Nested rectangles R_1 ⊃ R_2 ⊃ R_3 of the test frame.
+const RECTS: [Rect; 3] = [
+    Rect::new(0, 60, 384, 132),
+    Rect::new(64, 70, 256, 70),
+    Rect::new(128, 76, 128, 40),
+];
+
+/// The shipped bundle's edge forest, occlusion classifier and regressor under a frame
+/// configuration of `shifts` (one layer per entry, on [`RECTS`]), `fusion` and `plain`, with
+/// one size band admitting every box.
+fn bundle(shifts: &[i8], fusion: FusionMode, plain: bool) -> Vec<u8> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let shipped = std::fs::read(root.join("models/tod-default.todm")).unwrap();
+    let b = Bundle::parse(&shipped).unwrap();
+    let cam = Camera {
+        focal_q16: 420 << 16,
+        height_mm: 1200,
+        horizon_q16: 60 << 16,
+    };
+    let layers: Vec<LayerFrame> = shifts
+        .iter()
+        .zip(RECTS)
+        .map(|(&shift, rect)| LayerFrame { rect, shift })
+        .collect();
+    let mut conf = PipelineConfig::new(W, H, cam, fusion, &layers).unwrap();
+    conf.plain_edges = plain;
+    conf.ucm_contours = !plain;
+    let mut cb = vec![0u8; 128];
+    let n = conf.encode(&mut cb).unwrap();
+    cb.truncate(n);
+    let bands = [SizeBand {
+        row_lo: 0,
+        row_hi: H as u16,
+        h_lo: 1,
+        h_hi: H as u16,
+        w_lo: 1,
+        w_hi: W as u16,
+        area_lo: 1,
+        area_hi: (W * H) as u32,
+    }];
+    let mut wr = BundleWriter::new();
+    wr.section(tod_core::config::TAG, cb).unwrap();
+    for tag in [
+        tod_core::edge_forest::model::TAG,
+        tod_core::occlusion::TAG,
+        tod_core::regressor::TAG,
+    ] {
+        wr.section(tag, b.section(tag).unwrap().to_vec()).unwrap();
+    }
+    wr.section(PRIOR_TAG, size_prior::encode_with_limits(&bands, None))
+        .unwrap();
+    wr.finish().unwrap()
+}
+
+/// Small tables (as a microcontroller build would set them), so that the per-pixel buffers
+/// decide the layout rather than the fixed-size tables.
+fn small() -> DetectorConfig {
+    let d = DetectorConfig::default();
+    DetectorConfig {
+        edge_boxes: tod_core::proposals::edge_boxes::EdgeBoxConfig {
+            max_groups: 1024,
+            max_affinities: 8192,
+            max_candidates: 1000,
+            ..d.edge_boxes
+        },
+        max_regions: 512,
+        max_atomic_edges: 1536,
+        proposals_per_layer: 300,
+        max_proposals: 900,
+        prob: tod_core::prob_map::ProbConfig {
+            max_kept: 200,
+            ..d.prob
+        },
+        ..d
+    }
+}
+
+type Run = (Vec<u16>, Vec<ScoredBox>, Report);
+
+fn run(
+    models: &Models<'_>,
+    cfg: &DetectorConfig,
+    rgb: &[[u8; 3]],
+    scratch: &mut [u8],
+) -> Result<Run, Error> {
+    let mut prob = vec![0u16; W * H];
+    let mut boxes = vec![ScoredBox::default(); cfg.prob.max_kept];
+    let report = detector::detect(
+        models,
+        cfg,
+        ImageView::new(rgb, W, H).unwrap(),
+        None,
+        scratch,
+        Output {
+            prob: &mut prob,
+            boxes: &mut boxes,
+        },
+        &mut |_| {},
+    )?;
+    Ok((prob, boxes, report))
+}
+
+#[test]
+fn every_layer_set_runs_in_exactly_its_scratch() {
+    let f = synth::render_frame(
+        &SynthConfig::default(),
+        W as u32,
+        H as u32,
+        9,
+        FrameId {
+            split: Split::Test,
+            index: 2,
+        },
+    );
+    let rgb: Vec<[u8; 3]> = f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect();
+    let cases: [(&[i8], FusionMode, bool); 8] = [
+        (&[0, 0, 0], FusionMode::FarToNear, false),
+        (&[-1, 0, 0], FusionMode::FarToNear, false),
+        (&[0], FusionMode::FarToNear, false),
+        (&[0, 1], FusionMode::FarToNear, false),
+        (&[-1, 0, 1], FusionMode::FarToNear, false),
+        (&[-1, -1, 0], FusionMode::FarToNear, false),
+        (&[0, 0, 0], FusionMode::FullCrop, false),
+        (&[0, 0], FusionMode::FarToNear, true),
+    ];
+    for ((shifts, fusion, plain), tables) in cases
+        .into_iter()
+        .flat_map(|c| [(c, "default"), (c, "small")])
+    {
+        let cfg = if tables == "small" {
+            small()
+        } else {
+            DetectorConfig::default()
+        };
+        let what = format!("shifts {shifts:?}, {fusion:?}, plain edges {plain}, {tables} tables");
+        let bytes = bundle(shifts, fusion, plain);
+        let models = Models::from_bundle(&bytes).unwrap();
+        let layout = detector::scratch_layout(&models, &cfg);
+        let len = detector::scratch_len(&models, &cfg);
+        assert_eq!(layout.total(), len, "{what}");
+        // Noise in exactly the bytes asked for.
+        let mut exact = vec![0u8; len];
+        let mut s = 0x2545_f491_u32;
+        for b in exact.iter_mut() {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            *b = (s >> 24) as u8;
+        }
+        let tight =
+            run(&models, &cfg, &rgb, &mut exact).unwrap_or_else(|e| panic!("{what}: {e:?}"));
+        let mut roomy = vec![0u8; 2 * len];
+        let loose = run(&models, &cfg, &rgb, &mut roomy).unwrap();
+        assert!(tight.0 == loose.0, "{what}: probability maps differ");
+        assert!(tight.1 == loose.1, "{what}: boxes differ");
+        assert_eq!(tight.2, loose.2, "{what}: reports differ");
+        assert!(tight.2.proposals > 0, "{what}: no proposals");
+        // The tables held what the layers made (the stages ran to the end).
+        let r = tight.2;
+        assert_eq!(
+            r.edge_group_overflow + r.affinity_overflow + r.atomic_edge_overflow,
+            0,
+            "{what}: {r:?}"
+        );
+        let short = run(&models, &cfg, &rgb, &mut exact[..len - 1]);
+        assert!(
+            matches!(short, Err(Error::BufferTooSmall { needed, .. }) if needed == len),
+            "{what}: {short:?}"
+        );
+    }
+}
