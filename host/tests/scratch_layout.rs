@@ -186,3 +186,36 @@ fn every_layer_set_runs_in_exactly_its_scratch() {
         );
     }
 }
+
+/// The shipped bundle's scratch at its 2048x1024 frame stays within the 16 MiB budget of the
+/// pipeline issue (a computed size, not a timing), and `tod bench` reports that number with
+/// the layout's parts.
+#[test]
+fn the_shipped_bundle_fits_its_memory_budget() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let model = root.join("models/tod-default.todm");
+    let bytes = std::fs::read(&model).unwrap();
+    let models = Models::from_bundle(&bytes).unwrap();
+    let len = detector::scratch_len(&models, &DetectorConfig::default());
+    assert!(len <= 16 << 20, "{len} bytes");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_tod"))
+        .args(["bench", "--model", model.to_str().unwrap(), "--runs", "1"])
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains(&format!("scratch: {len} bytes")), "{text}");
+    for part in [
+        "edge detector, shared layer",
+        "layer planes (one block):",
+        "edge boxes (+ layer planes but occlusion, orientation)",
+        "frame, fastest run",
+    ] {
+        assert!(text.contains(part), "no {part:?} in:\n{text}");
+    }
+}
