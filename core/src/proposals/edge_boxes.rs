@@ -734,8 +734,6 @@ fn to_frame_len(n: usize, shift: i8) -> u32 {
 /// receives boxes in frame coordinates, scores **Q16.16**, best first, after NMS at β; kept
 /// boxes beyond `out.len()` and candidates pushed out of the candidate store are counted as
 /// overflow. `scratch` needs [`scratch_len`] bytes.
-// The loops walk several parallel per-pixel and per-group buffers by index.
-#[allow(clippy::needless_range_loop)]
 pub fn propose(
     config: &EdgeBoxConfig,
     edges: ImageView<'_, u16>,
@@ -744,6 +742,23 @@ pub fn propose(
     prior: Option<&SizePrior<'_>>,
     scratch: &mut [u8],
     out: &mut [Proposal],
+) -> Result<ProposalCount, Error> {
+    propose_shifted(config, edges, orient, frame, prior, scratch, out, 0)
+}
+
+/// [`propose`] with the integral images' shift at least `min_shift` (tests reach the
+/// shifted path on small maps this way).
+// The loops walk several parallel per-pixel and per-group buffers by index.
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+fn propose_shifted(
+    config: &EdgeBoxConfig,
+    edges: ImageView<'_, u16>,
+    orient: ImageView<'_, u16>,
+    frame: &LayerFrame,
+    prior: Option<&SizePrior<'_>>,
+    scratch: &mut [u8],
+    out: &mut [Proposal],
+    min_shift: u32,
 ) -> Result<ProposalCount, Error> {
     config.validate()?;
     let (w, h) = (edges.width(), edges.height());
@@ -1057,7 +1072,7 @@ pub fn propose(
     let w1 = w + 1;
     // Entries are magnitudes shifted right by `shift`; every entry and box sum is then at
     // most `total >> shift < 2^32` (a group's m never exceeds its pixels' sum).
-    let shift = integral_shift(total);
+    let shift = integral_shift(total).max(min_shift);
     // In the raw masses' memory (done with).
     let gi_img: &mut [u32] = rmass;
     gi_img.fill(0);
@@ -1495,6 +1510,42 @@ mod tests {
             }
         }
         e
+    }
+
+    /// With the integral images' low bits dropped (as for a layer whose grouped magnitude
+    /// passes 2^32), a rectangle outline still gives the same top box, its score within
+    /// 0.1 % of the exact one, and every sum stays in range.
+    #[test]
+    fn shifted_integral_images_score_as_the_exact_ones() {
+        let (w, h) = (64, 48);
+        let target = Rect::new(17, 11, 24, 18);
+        let e = rectangle(w, h, target);
+        let o = orientation_of(&e, w, h);
+        let cfg = EdgeBoxConfig::default();
+        let boxes = |shift: u32| {
+            let mut scratch = vec![0u8; scratch_len(&cfg, w, h, 20)];
+            let mut out = vec![Proposal::default(); 20];
+            let c = propose_shifted(
+                &cfg,
+                ImageView::new(&e, w, h).unwrap(),
+                ImageView::new(&o, w, h).unwrap(),
+                &frame0(w, h),
+                None,
+                &mut scratch,
+                &mut out,
+                shift,
+            )
+            .unwrap();
+            out.truncate(c.count);
+            out
+        };
+        let exact = boxes(0);
+        for shift in [1, 4, 8] {
+            let got = boxes(shift);
+            assert_eq!(got[0].rect(), exact[0].rect(), "shift {shift}");
+            let (a, b) = (i64::from(got[0].score), i64::from(exact[0].score));
+            assert!((a - b).abs() * 1000 <= b, "shift {shift}: {a} vs {b}");
+        }
     }
 
     #[test]
