@@ -61,14 +61,14 @@
 //!
 //! Memory ([`scratch_len`]): per working pixel 4 u32 (labels; chain stack / pixel lists, then
 //! the row and column jump tables as u16; raw group masses, then the group-magnitude integral
-//! image; the pixel-magnitude integral image), 16 bytes, so **16 MB per Mpixel**, plus per group (`max_groups`, default 8192: 0.75 MB) 92
-//! bytes, 8 bytes per affinity link (`max_affinities`, default 2^17: 1.0 MB), 24 bytes per
-//! candidate (the box, and its place in the area-sorted list the NMS searches) and 8 per
-//! perimeter length.
+//! image; the pixel-magnitude integral image), 16 bytes, so **16 MB per Mpixel**, plus per
+//! group (`max_groups`, default 8192: 0.75 MB) 92 bytes, 8 bytes per affinity link
+//! (`max_affinities`, default 2^17: 1.0 MB), 24 bytes per candidate (the box, and its place
+//! in the area-sorted list the NMS searches) and 8 per perimeter length.
 //!
 //! The integral images hold `u32`: every sum is exact while the layer's grouped magnitude is
 //! below 2^32 Q0.16 units (65536 full-strength pixels; the shipped bundle's layers reach at
-//! most 0.39 · 2^30 on 140 synthetic frames). Past that, the magnitudes in the integral images
+//! most 3.9 · 10^8 on 140 synthetic frames). Past that, the magnitudes in the integral images
 //! drop their lowest bits ([`integral_shift`]), deterministically, so the sums stay in range.
 
 use super::prior::SizePrior;
