@@ -2,6 +2,8 @@
 //! proposals obey its own limit, the limits change what a layer proposes, and a bundle whose
 //! limit count differs from its layer count is refused.
 
+mod common;
+
 use tod_core::bundle::Bundle;
 use tod_core::config::{Camera, FusionMode, PipelineConfig};
 use tod_core::detector::{self, DetectorConfig, Models, Output, Stage};
@@ -56,27 +58,10 @@ fn bundle(limits: Option<&[SizeBand]>) -> Vec<u8> {
     ];
     let mut conf = PipelineConfig::new(W, H, cam, FusionMode::FarToNear, &layers).unwrap();
     conf.plain_edges = true;
-    let mut cb = vec![0u8; 128];
-    let n = conf.encode(&mut cb).unwrap();
-    cb.truncate(n);
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let edges = std::fs::read(root.join("models/edges-bsds-small.todm")).unwrap();
-    let edgf = Bundle::parse(&edges)
-        .unwrap()
-        .section(tod_core::edge_forest::model::TAG)
-        .unwrap()
-        .to_vec();
+    let cb = common::conf_section(&conf);
+    let edgf = common::model_section("edges-bsds-small.todm", tod_core::edge_forest::model::TAG);
     // One band admitting every size anywhere: only the limits restrict.
-    let bands = [SizeBand {
-        row_lo: 0,
-        row_hi: H as u16,
-        h_lo: 1,
-        h_hi: H as u16,
-        w_lo: 1,
-        w_hi: W as u16,
-        area_lo: 1,
-        area_hi: (W * H) as u32,
-    }];
+    let bands = [common::open_band(W, H)];
     let mut wr = BundleWriter::new();
     wr.section(tod_core::config::TAG, cb).unwrap();
     wr.section(tod_core::edge_forest::model::TAG, edgf).unwrap();

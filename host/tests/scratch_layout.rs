@@ -3,12 +3,13 @@
 //! edges. Each bundle runs on exactly `scratch_len` bytes filled with noise and on twice that
 //! filled with zeros, and must give the same bytes; one byte less is refused up front.
 
-use tod_core::bundle::Bundle;
+mod common;
+
 use tod_core::config::{Camera, FusionMode, PipelineConfig};
 use tod_core::detector::{self, DetectorConfig, Models, Output, Report};
 use tod_core::layers::LayerFrame;
 use tod_core::prob_map::ScoredBox;
-use tod_core::proposals::{SizeBand, PRIOR_TAG};
+use tod_core::proposals::PRIOR_TAG;
 use tod_core::{Error, ImageView, Rect};
 use tod_host::bundle::BundleWriter;
 use tod_host::synth::{self, config::SynthConfig, FrameId, Split};
@@ -28,9 +29,6 @@ const RECTS: [Rect; 3] = [
 /// configuration of `shifts` (one layer per entry, on [`RECTS`]), `fusion` and `plain`, with
 /// one size band admitting every box.
 fn bundle(shifts: &[i8], fusion: FusionMode, plain: bool) -> Vec<u8> {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let shipped = std::fs::read(root.join("models/tod-default.todm")).unwrap();
-    let b = Bundle::parse(&shipped).unwrap();
     let cam = Camera {
         focal_q16: 420 << 16,
         height_mm: 1200,
@@ -44,27 +42,17 @@ fn bundle(shifts: &[i8], fusion: FusionMode, plain: bool) -> Vec<u8> {
     let mut conf = PipelineConfig::new(W, H, cam, fusion, &layers).unwrap();
     conf.plain_edges = plain;
     conf.ucm_contours = !plain;
-    let mut cb = vec![0u8; 128];
-    let n = conf.encode(&mut cb).unwrap();
-    cb.truncate(n);
-    let bands = [SizeBand {
-        row_lo: 0,
-        row_hi: H as u16,
-        h_lo: 1,
-        h_hi: H as u16,
-        w_lo: 1,
-        w_hi: W as u16,
-        area_lo: 1,
-        area_hi: (W * H) as u32,
-    }];
+    let bands = [common::open_band(W, H)];
     let mut wr = BundleWriter::new();
-    wr.section(tod_core::config::TAG, cb).unwrap();
+    wr.section(tod_core::config::TAG, common::conf_section(&conf))
+        .unwrap();
     for tag in [
         tod_core::edge_forest::model::TAG,
         tod_core::occlusion::TAG,
         tod_core::regressor::TAG,
     ] {
-        wr.section(tag, b.section(tag).unwrap().to_vec()).unwrap();
+        wr.section(tag, common::model_section("tod-default.todm", tag))
+            .unwrap();
     }
     wr.section(PRIOR_TAG, size_prior::encode_with_limits(&bands, None))
         .unwrap();
@@ -192,8 +180,7 @@ fn every_layer_set_runs_in_exactly_its_scratch() {
 /// the layout's parts.
 #[test]
 fn the_shipped_bundle_fits_its_memory_budget() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let model = root.join("models/tod-default.todm");
+    let model = common::root().join("models/tod-default.todm");
     let bytes = std::fs::read(&model).unwrap();
     let models = Models::from_bundle(&bytes).unwrap();
     let len = detector::scratch_len(&models, &DetectorConfig::default());

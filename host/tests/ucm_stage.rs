@@ -3,9 +3,10 @@
 //! (synthetic frames through the detector, stages captured by the observer), the ultrametric
 //! property, and random inputs that must never panic.
 
+mod common;
+
 use proptest::prelude::*;
 use tod_core::atomic_edges::{self, AtomicEdge};
-use tod_core::bundle::Bundle;
 use tod_core::config::{Camera, FusionMode, PipelineConfig};
 use tod_core::detector::{self, DetectorConfig, Models, Output, Stage};
 use tod_core::layers::LayerFrame;
@@ -149,16 +150,8 @@ fn partial_bundle(ucm_contours: bool, occlusion: bool) -> Vec<u8> {
     ];
     let mut conf = PipelineConfig::new(w, h, cam, FusionMode::FarToNear, &layers).unwrap();
     conf.ucm_contours = ucm_contours;
-    let mut cb = vec![0u8; 128];
-    let n = conf.encode(&mut cb).unwrap();
-    cb.truncate(n);
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let edges = std::fs::read(root.join("models/edges-bsds-small.todm")).unwrap();
-    let edgf = Bundle::parse(&edges)
-        .unwrap()
-        .section(tod_core::edge_forest::model::TAG)
-        .unwrap()
-        .to_vec();
+    let cb = common::conf_section(&conf);
+    let edgf = common::model_section("edges-bsds-small.todm", tod_core::edge_forest::model::TAG);
     let boxes = [
         (Rect::new(200, 120, 20, 16), h),
         (Rect::new(100, 180, 60, 40), h),
