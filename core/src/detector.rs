@@ -694,9 +694,8 @@ fn working_image(
 /// time: the planes keep their contents between calls unless a stage over the whole block
 /// overwrote them).
 fn carve(block: &mut [u8], n: usize) -> Result<Planes<'_>, Error> {
-    let mut a = Arena::new(block);
-    let occ = a.take_uncleared(n)?;
-    let orient = a.take_uncleared(n)?;
+    let (occ, orient, rest) = carve_front(block, n)?;
+    let mut a = Arena::new(rest);
     let rgb = a.take_uncleared(n)?;
     let own = a.take_uncleared(n)?;
     Ok(Planes {
@@ -706,6 +705,16 @@ fn carve(block: &mut [u8], n: usize) -> Result<Planes<'_>, Error> {
         own,
         tail: a.rest(),
     })
+}
+
+/// The occlusion map and orientation planes at the front of the block, and the rest of it
+/// (the planes [`carve`] places after them, then the stage region).
+#[allow(clippy::type_complexity)]
+fn carve_front(block: &mut [u8], n: usize) -> Result<(&mut [u16], &mut [u16], &mut [u8]), Error> {
+    let mut a = Arena::new(block);
+    let occ = a.take_uncleared(n)?;
+    let orient = a.take_uncleared(n)?;
+    Ok((occ, orient, a.rest()))
 }
 
 impl Run<'_, '_> {
@@ -892,12 +901,7 @@ impl Run<'_, '_> {
         let n = ww * wh;
         // The working image, own, fused, label and edge-id planes are free from here on: the
         // stages below work over the rest of the block.
-        let (occ_plane, orient_plane, rest) = {
-            let mut a = Arena::new(&mut *self.block);
-            let occ: &mut [u16] = a.take_uncleared(self.n)?;
-            let orient: &mut [u16] = a.take_uncleared(self.n)?;
-            (occ, orient, a.rest())
-        };
+        let (occ_plane, orient_plane, rest) = carve_front(&mut *self.block, self.n)?;
         let occ = ImageView::new(&occ_plane[..n], ww, wh)?;
         observe(&Stage::Occlusion { layer: k, map: occ });
         merge_occlusion(self.frame_occ, self.base, &layer, occ, &mut *rest)?;
