@@ -13,7 +13,7 @@
 //! | 16 | i32 | horizon row, frame rows, **Q16.16** |
 //! | 20 | u8 | layer count K (1..=4) |
 //! | 21 | u8 | fusion mode: 0 far to near (paper), 1 crop of the fully fused map (release) |
-//! | 22 | u8 | flags: bit 0 = plain edges (no occlusion classifier: O_k = Ê_k, the baseline); bit 1 = UCM contours (the release blend's U is the ultrametric contour map, `crate::ucm`) |
+//! | 22 | u8 | flags: bit 0 = plain edges (no occlusion classifier: O_k = Ê_k, the baseline); bit 1 = UCM contours (the release blend's U is the ultrametric contour map, `crate::ucm`); bit 2 = the UCM's boundary strength is `1 − A_st` from the edge forest's leaf segmentations (`crate::affinity`; only with bit 1) |
 //! | 23 | u8 | reserved, 0 |
 //! | 24 + 20k | 4 x u32, i8, 3 x u8 | layer k (near to far): x, y, w, h, scale shift, reserved 0 |
 //!
@@ -38,6 +38,9 @@ pub const LAYER_LEN: usize = 20;
 pub const FLAG_PLAIN_EDGES: u8 = 1;
 /// Flags bit: UCM contours in the release blend ([`PipelineConfig::ucm_contours`]).
 pub const FLAG_UCM_CONTOURS: u8 = 2;
+/// Flags bit: the UCM's boundary strength from the forest's affinities
+/// ([`PipelineConfig::ucm_affinity`]); only with [`FLAG_UCM_CONTOURS`].
+pub const FLAG_UCM_AFFINITY: u8 = 4;
 
 /// How the layers' edge maps are combined (spec §0).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -90,6 +93,10 @@ pub struct PipelineConfig {
     /// The release blend `O² + (1 − O)·U` takes U from the ultrametric contour map of the
     /// superpixels ([`crate::ucm`]) instead of the fused strength on boundary pixels.
     pub ucm_contours: bool,
+    /// With `ucm_contours`: the UCM merges by the boundary strength `1 − A_st` of the
+    /// superpixels' affinities under the edge forest's leaf segmentations
+    /// ([`crate::affinity`]) instead of the mean fused strength along each atomic edge.
+    pub ucm_affinity: bool,
     layers: [LayerFrame; MAX_LAYERS],
     count: usize,
 }
@@ -135,6 +142,7 @@ impl PipelineConfig {
             fusion,
             plain_edges: false,
             ucm_contours: false,
+            ucm_affinity: false,
             layers: stored,
             count: layers.len(),
         })
@@ -165,9 +173,13 @@ impl PipelineConfig {
             _ => return Err(bad("unknown fusion mode")),
         };
         let flags = *data.get(22).ok_or(short)?;
-        if flags & !(FLAG_PLAIN_EDGES | FLAG_UCM_CONTOURS) != 0 || *data.get(23).ok_or(short)? != 0
+        if flags & !(FLAG_PLAIN_EDGES | FLAG_UCM_CONTOURS | FLAG_UCM_AFFINITY) != 0
+            || *data.get(23).ok_or(short)? != 0
         {
             return Err(bad("unknown flags or reserved bytes not zero"));
+        }
+        if flags & FLAG_UCM_AFFINITY != 0 && flags & FLAG_UCM_CONTOURS == 0 {
+            return Err(bad("UCM affinity flag without the UCM contours flag"));
         }
         if count == 0 || count > MAX_LAYERS {
             return Err(bad("layer count outside 1..=4"));
@@ -188,6 +200,7 @@ impl PipelineConfig {
         let mut c = Self::new(width, height, camera, fusion, &layers[..count])?;
         c.plain_edges = flags & FLAG_PLAIN_EDGES != 0;
         c.ucm_contours = flags & FLAG_UCM_CONTOURS != 0;
+        c.ucm_affinity = flags & FLAG_UCM_AFFINITY != 0;
         Ok(c)
     }
 
@@ -219,6 +232,10 @@ impl PipelineConfig {
             0
         }) | (if self.ucm_contours {
             FLAG_UCM_CONTOURS
+        } else {
+            0
+        }) | (if self.ucm_contours && self.ucm_affinity {
+            FLAG_UCM_AFFINITY
         } else {
             0
         });
@@ -288,17 +305,29 @@ mod tests {
     #[test]
     fn flags_round_trip() {
         let mut buf = [0u8; 128];
-        for (plain, ucm) in [(false, true), (true, false), (true, true)] {
+        for (plain, ucm, affinity) in [
+            (false, true, false),
+            (true, false, false),
+            (true, true, false),
+            (false, true, true),
+        ] {
             let mut c = sample();
             c.plain_edges = plain;
             c.ucm_contours = ucm;
+            c.ucm_affinity = affinity;
             let n = c.encode(&mut buf).unwrap();
-            assert_eq!(buf[22], u8::from(plain) | (u8::from(ucm) << 1));
+            assert_eq!(
+                buf[22],
+                u8::from(plain) | (u8::from(ucm) << 1) | (u8::from(affinity) << 2)
+            );
             assert_eq!(PipelineConfig::parse(&buf[..n]), Ok(c));
         }
         let n = sample().encode(&mut buf).unwrap();
-        buf[22] = 4;
-        assert!(PipelineConfig::parse(&buf[..n]).is_err());
+        // The affinity bit alone, and an unknown bit.
+        for flags in [4, 8] {
+            buf[22] = flags;
+            assert!(PipelineConfig::parse(&buf[..n]).is_err(), "flags {flags}");
+        }
     }
 
     #[test]

@@ -30,7 +30,7 @@ use crate::proposals::prior::SizePrior;
 use crate::proposals::{Proposal, ProposalCount};
 use crate::regressor::{self, RegressionForest};
 use crate::superpixels::{self, SuperpixelConfig};
-use crate::{fusion, triangle, ucm, Error, ImageView, Rect};
+use crate::{affinity, fusion, triangle, ucm, Error, ImageView, Rect};
 
 /// The models of a bundle. The occlusion classifier and the regressor are optional so that
 /// the trainer can run the chain before they exist; [`detect`] stops where a model is missing.
@@ -453,7 +453,8 @@ pub fn scratch_parts(models: &Models<'_>, cfg: &DetectorConfig) -> [ScratchPart;
             bytes_for::<[i32; occlusion::FEATURES]>(cfg.max_atomic_edges)
                 + occlusion::scratch_len(w, h, cfg.max_regions, cfg.max_atomic_edges),
             if c.ucm_contours {
-                ucm_stage_len(cfg.max_regions, cfg.max_atomic_edges)
+                let affinity = c.ucm_affinity.then_some((w, h));
+                ucm_stage_len(cfg.max_regions, cfg.max_atomic_edges, affinity)
             } else {
                 0
             },
@@ -869,9 +870,18 @@ impl Run<'_, '_> {
                 }
                 if self.models.config.ucm_contours {
                     // U = the superpixels' ultrametric contour map of the mean fused
-                    // strength along each atomic edge.
+                    // strength along each atomic edge, or of `1 − A_st`.
+                    let boundary = if self.models.config.ucm_affinity {
+                        Boundary::Affinity {
+                            model: &self.models.edges,
+                            rgb: img,
+                            labels,
+                        }
+                    } else {
+                        Boundary::MeanFused(fused)
+                    };
                     ucm_map(
-                        fused,
+                        boundary,
                         edge_id,
                         regions,
                         &self.table[..count.count],
@@ -936,15 +946,34 @@ impl Run<'_, '_> {
     }
 }
 
-/// Stage bytes of [`ucm_map`] for `regions` regions and `edges` atomic edges.
-fn ucm_stage_len(regions: usize, edges: usize) -> usize {
-    2 * bytes_for::<u16>(edges) + bytes_for::<u8>(ucm::scratch_len(regions, edges))
+/// Stage bytes of [`ucm_map`] for `regions` regions and `edges` atomic edges; with
+/// `affinity`, the working size of the layer whose affinities are computed.
+fn ucm_stage_len(regions: usize, edges: usize, affinity: Option<(usize, usize)>) -> usize {
+    let merge = bytes_for::<u8>(ucm::scratch_len(regions, edges));
+    let strength = affinity.map_or(0, |(w, h)| {
+        bytes_for::<u8>(affinity::scratch_len(w, h, edges))
+    });
+    2 * bytes_for::<u16>(edges) + merge.max(strength)
+}
+
+/// Where [`ucm_map`] takes each atomic edge's boundary strength from.
+enum Boundary<'v, 'm> {
+    /// The mean fused strength along the edge ([`ucm::mean_strength`]).
+    MeanFused(ImageView<'v, u16>),
+    /// `1 − A_st` of the forest's leaf segmentations ([`affinity::boundary_strength`]) over
+    /// the layer's working image and superpixel labels.
+    Affinity {
+        model: &'v EdgeForestModel<'m>,
+        rgb: ImageView<'v, [u8; 3]>,
+        labels: ImageView<'v, u16>,
+    },
 }
 
 /// The layer's ultrametric contour map (u16 Q0.16 on boundary pixels, 0 elsewhere) into
-/// `out`, from the mean fused strength of each atomic edge; `tmp` holds [`ucm_stage_len`].
+/// `out`, from each atomic edge's boundary strength (`boundary`); `tmp` holds
+/// [`ucm_stage_len`].
 fn ucm_map(
-    fused: ImageView<'_, u16>,
+    boundary: Boundary<'_, '_>,
     edge_id: ImageView<'_, u16>,
     regions: usize,
     table: &[AtomicEdge],
@@ -955,8 +984,17 @@ fn ucm_map(
     let mut arena = Arena::new(tmp);
     let strength: &mut [u16] = arena.take(e)?;
     let levels: &mut [u16] = arena.take(e)?;
-    let scratch: &mut [u8] = arena.take(ucm::scratch_len(regions, e))?;
-    ucm::mean_strength(fused, edge_id, scratch, strength)?;
+    let rest = arena.rest();
+    match boundary {
+        Boundary::MeanFused(fused) => {
+            let scratch = Arena::new(&mut *rest).take::<u8>(ucm::scratch_len(regions, e))?;
+            ucm::mean_strength(fused, edge_id, scratch, strength)?;
+        }
+        Boundary::Affinity { model, rgb, labels } => {
+            affinity::boundary_strength(model, rgb, labels, table, &mut *rest, strength)?;
+        }
+    }
+    let scratch = Arena::new(rest).take::<u8>(ucm::scratch_len(regions, e))?;
     ucm::contours(regions, table, strength, scratch, levels)?;
     ucm::paint(edge_id, levels, out)
 }

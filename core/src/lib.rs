@@ -19,6 +19,7 @@
 #![no_std]
 #![forbid(unsafe_code)]
 
+pub mod affinity;
 pub mod arena;
 pub mod atomic_edges;
 pub mod bundle;

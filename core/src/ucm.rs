@@ -21,8 +21,8 @@
 //! scratch ([`scratch_len`]).
 //!
 //! The boundary strength is the caller's: the detector uses the mean fused edge strength
-//! along each atomic edge ([`mean_strength`]); the release's `1 − A_st` from the edge
-//! forest's leaf segmentations is not implemented (`docs/fixed-point.md`).
+//! along each atomic edge ([`mean_strength`]), or, with CONF flags bit 2, the release's
+//! `1 − A_st` from the edge forest's leaf segmentations ([`crate::affinity`]).
 
 use crate::arena::{bytes_for, Arena};
 use crate::atomic_edges::{AtomicEdge, MAX_REGIONS};

@@ -1,7 +1,8 @@
 //! The detector's scratch layout (`detector::scratch_layout`) suffices for every kind of layer
 //! set: shared edges or not, layers at half, full and double scale, both fusion orders, plain
-//! edges. Each bundle runs on exactly `scratch_len` bytes filled with noise and on twice that
-//! filled with zeros, and must give the same bytes; one byte less is refused up front.
+//! edges, the UCM merged by the affinities. Each bundle runs on exactly `scratch_len` bytes
+//! filled with noise and on twice that filled with zeros, and must give the same bytes; one
+//! byte less is refused up front.
 
 mod common;
 
@@ -26,9 +27,9 @@ const RECTS: [Rect; 3] = [
 ];
 
 /// The shipped bundle's edge forest, occlusion classifier and regressor under a frame
-/// configuration of `shifts` (one layer per entry, on [`RECTS`]), `fusion` and `plain`, with
-/// one size band admitting every box.
-fn bundle(shifts: &[i8], fusion: FusionMode, plain: bool) -> Vec<u8> {
+/// configuration of `shifts` (one layer per entry, on [`RECTS`]), `fusion` and `plain` (else
+/// the UCM, merged by the affinities with `affinity`), with one size band admitting every box.
+fn bundle(shifts: &[i8], fusion: FusionMode, plain: bool, affinity: bool) -> Vec<u8> {
     let cam = Camera {
         focal_q16: 420 << 16,
         height_mm: 1200,
@@ -42,6 +43,7 @@ fn bundle(shifts: &[i8], fusion: FusionMode, plain: bool) -> Vec<u8> {
     let mut conf = PipelineConfig::new(W, H, cam, fusion, &layers).unwrap();
     conf.plain_edges = plain;
     conf.ucm_contours = !plain;
+    conf.ucm_affinity = !plain && affinity;
     let bands = [common::open_band(W, H)];
     let mut wr = BundleWriter::new();
     wr.section(tod_core::config::TAG, common::conf_section(&conf))
@@ -120,17 +122,18 @@ fn every_layer_set_runs_in_exactly_its_scratch() {
         },
     );
     let rgb: Vec<[u8; 3]> = f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect();
-    let cases: [(&[i8], FusionMode, bool); 8] = [
-        (&[0, 0, 0], FusionMode::FarToNear, false),
-        (&[-1, 0, 0], FusionMode::FarToNear, false),
-        (&[0], FusionMode::FarToNear, false),
-        (&[0, 1], FusionMode::FarToNear, false),
-        (&[-1, 0, 1], FusionMode::FarToNear, false),
-        (&[-1, -1, 0], FusionMode::FarToNear, false),
-        (&[0, 0, 0], FusionMode::FullCrop, false),
-        (&[0, 0], FusionMode::FarToNear, true),
+    let cases: [(&[i8], FusionMode, bool, bool); 9] = [
+        (&[0, 0, 0], FusionMode::FarToNear, false, false),
+        (&[-1, 0, 0], FusionMode::FarToNear, false, false),
+        (&[0], FusionMode::FarToNear, false, false),
+        (&[0, 1], FusionMode::FarToNear, false, false),
+        (&[-1, 0, 1], FusionMode::FarToNear, false, false),
+        (&[-1, -1, 0], FusionMode::FarToNear, false, false),
+        (&[0, 0, 0], FusionMode::FullCrop, false, false),
+        (&[0, 0], FusionMode::FarToNear, true, false),
+        (&[-1, 0, 1], FusionMode::FarToNear, false, true),
     ];
-    for ((shifts, fusion, plain), tables) in cases
+    for ((shifts, fusion, plain, affinity), tables) in cases
         .into_iter()
         .flat_map(|c| [(c, "default"), (c, "small")])
     {
@@ -139,8 +142,10 @@ fn every_layer_set_runs_in_exactly_its_scratch() {
         } else {
             DetectorConfig::default()
         };
-        let what = format!("shifts {shifts:?}, {fusion:?}, plain edges {plain}, {tables} tables");
-        let bytes = bundle(shifts, fusion, plain);
+        let what = format!(
+            "shifts {shifts:?}, {fusion:?}, plain edges {plain}, affinity {affinity}, {tables} tables"
+        );
+        let bytes = bundle(shifts, fusion, plain, affinity);
         let models = Models::from_bundle(&bytes).unwrap();
         let layout = detector::scratch_layout(&models, &cfg);
         let len = detector::scratch_len(&models, &cfg);

@@ -131,7 +131,7 @@ fn three_regions_by_hand() {
 /// A partial bundle (no regressor; with `occlusion` a toy-trained classifier, else none) at
 /// 512x256 with two layers: the detector runs up to the occlusion features, or with the
 /// classifier up to the occlusion maps.
-fn partial_bundle(ucm_contours: bool, occlusion: bool) -> Vec<u8> {
+fn partial_bundle(ucm_contours: bool, occlusion: bool, affinity: bool) -> Vec<u8> {
     let (w, h) = (512usize, 256usize);
     let cam = Camera {
         focal_q16: 565 << 16,
@@ -150,6 +150,7 @@ fn partial_bundle(ucm_contours: bool, occlusion: bool) -> Vec<u8> {
     ];
     let mut conf = PipelineConfig::new(w, h, cam, FusionMode::FarToNear, &layers).unwrap();
     conf.ucm_contours = ucm_contours;
+    conf.ucm_affinity = affinity;
     let cb = common::conf_section(&conf);
     let edgf = common::model_section("edges-bsds-small.todm", tod_core::edge_forest::model::TAG);
     let boxes = [
@@ -177,7 +178,9 @@ fn partial_bundle(ucm_contours: bool, occlusion: bool) -> Vec<u8> {
 struct LayerData {
     w: usize,
     h: usize,
+    rgb: Vec<[u8; 3]>,
     fused: Vec<u16>,
+    labels: Vec<u16>,
     regions: usize,
     edge_id: Vec<u16>,
     table: Vec<AtomicEdge>,
@@ -199,7 +202,9 @@ fn layers_of(models: &Models<'_>, cfg: &DetectorConfig, rgb: &[[u8; 3]]) -> Vec<
             LayerData {
                 w,
                 h,
+                rgb: Vec::new(),
                 fused: Vec::new(),
+                labels: Vec::new(),
                 regions: 0,
                 edge_id: Vec::new(),
                 table: Vec::new(),
@@ -220,8 +225,18 @@ fn layers_of(models: &Models<'_>, cfg: &DetectorConfig, rgb: &[[u8; 3]]) -> Vec<
             boxes: &mut boxes,
         },
         &mut |s| match s {
+            Stage::LayerImage { layer, rgb, .. } => {
+                out[*layer].rgb = rgb.rows().flatten().copied().collect()
+            }
             Stage::Fused { layer, edges } => out[*layer].fused = flat(edges),
-            Stage::Superpixels { layer, regions, .. } => out[*layer].regions = *regions,
+            Stage::Superpixels {
+                layer,
+                regions,
+                labels,
+            } => {
+                out[*layer].regions = *regions;
+                out[*layer].labels = flat(labels);
+            }
             Stage::AtomicEdges {
                 layer,
                 edge_id,
@@ -247,7 +262,7 @@ fn layers_of(models: &Models<'_>, cfg: &DetectorConfig, rgb: &[[u8; 3]]) -> Vec<
 /// a rounding, a few take another path through the tree.
 #[test]
 fn core_matches_float_on_real_layers() {
-    let bundle = partial_bundle(true, false);
+    let bundle = partial_bundle(true, false, false);
     let models = Models::partial(&bundle).unwrap();
     let cfg = DetectorConfig::default();
     let sc = SynthConfig::default();
@@ -342,7 +357,10 @@ fn test_frame(index: u64) -> Vec<[u8; 3]> {
 #[test]
 fn detector_blends_the_ucm_behind_the_flag() {
     let cfg = DetectorConfig::default();
-    let (with, without) = (partial_bundle(true, true), partial_bundle(false, true));
+    let (with, without) = (
+        partial_bundle(true, true, false),
+        partial_bundle(false, true, false),
+    );
     let (mw, mo) = (
         Models::partial(&with).unwrap(),
         Models::partial(&without).unwrap(),
@@ -420,6 +438,171 @@ fn detector_blends_the_ucm_behind_the_flag() {
 /// Bound of [`detector_blends_the_ucm_behind_the_flag`] (per-layer mean over pixels; 2 frames
 /// x 2 layers measure 2.85e-5: the core's rounded strengths and merge ties).
 const MAX_BLEND_MEAN: f64 = 5e-5;
+
+/// The core's `1 − A_st` (u16 Q0.16) of a captured layer.
+fn core_affinity(models: &Models<'_>, l: &LayerData) -> Vec<u16> {
+    let e = l.table.len();
+    let mut scratch = vec![0u8; tod_core::affinity::scratch_len(l.w, l.h, e)];
+    let mut out = vec![0u16; e];
+    tod_core::affinity::boundary_strength(
+        &models.edges,
+        ImageView::new(&l.rgb, l.w, l.h).unwrap(),
+        ImageView::new(&l.labels, l.w, l.h).unwrap(),
+        &l.table,
+        &mut scratch,
+        &mut out,
+    )
+    .unwrap();
+    out
+}
+
+/// The leaves the core's tree walks reach on a captured layer (its fixed-point channels), in
+/// the layout of `reference::edges::leaf_grid`.
+fn core_leaves(models: &Models<'_>, l: &LayerData) -> (usize, usize, Vec<usize>) {
+    use tod_core::edge_forest::{detect::grid_size, features, pad};
+    let (pw, ph) = pad::padded_size(l.w, l.h);
+    let mut padded = vec![[0u8; 3]; pw * ph];
+    pad::pad(ImageView::new(&l.rgb, l.w, l.h).unwrap(), &mut padded).unwrap();
+    let mut scratch = vec![0u8; tod_core::channels::scratch_len(pw, ph)];
+    let ch = tod_core::channels::compute(ImageView::new(&padded, pw, ph).unwrap(), &mut scratch)
+        .unwrap();
+    let (gw, gh) = grid_size(pw, ph);
+    let m = &models.edges;
+    let (per, trees) = (m.trees_per_location(), m.trees());
+    let mut leaves = Vec::with_capacity(gw * gh * per);
+    for r in 0..gh {
+        for c in 0..gw {
+            for t in 0..per {
+                let tree = (((r + c) % 2) * per + t) % trees;
+                leaves.push(m.walk(tree, |f| features::value(&ch, f, r, c)));
+            }
+        }
+    }
+    (gw, gh, leaves)
+}
+
+/// The affinities' boundary strength, core against float, on the layers of synthetic frames.
+/// Both count the same integer pixel pairs; they differ only where a tree walk on the float
+/// channels reaches another leaf than on the fixed-point ones, and then by the rounding of
+/// the ratio to Q0.16. The strengths spread over the range (not all one value).
+#[test]
+fn affinity_core_matches_float_on_real_layers() {
+    let bundle = partial_bundle(true, false, true);
+    let models = Models::partial(&bundle).unwrap();
+    let float_forest = tod_host::reference::edges::forest_of_model(&models.edges);
+    let cfg = DetectorConfig::default();
+    let (mut edges, mut within1, mut max, mut sum) = (0usize, 0usize, 0.0f64, 0.0f64);
+    let mut seen = std::collections::BTreeSet::new();
+    for index in 0..2 {
+        let rgb = test_frame(index);
+        for (k, l) in layers_of(&models, &cfg, &rgb).iter().enumerate() {
+            let fixed = core_affinity(&models, l);
+            let float = tod_host::reference::affinity::boundary_strength(
+                &float_forest,
+                &l.rgb,
+                &l.labels,
+                l.w,
+                l.h,
+                &l.table,
+            );
+            // With the core's own leaves, the float counts give the core's strengths to the
+            // rounding.
+            let (gw, gh, leaves) = core_leaves(&models, l);
+            let given = tod_host::reference::affinity::strength_of_counts(
+                &tod_host::reference::affinity::pair_counts_of_leaves(
+                    &float_forest,
+                    (gw, gh, &leaves),
+                    &l.labels,
+                    l.w,
+                    l.h,
+                    &l.table,
+                ),
+            );
+            for (&a, &b) in fixed.iter().zip(&given) {
+                assert!((f64::from(a) - b * 65536.0).abs() <= 0.5 + 1e-9, "{a} {b}");
+            }
+            for (&a, &b) in fixed.iter().zip(&float) {
+                let d = (f64::from(a) - (b * 65536.0).min(65535.0)).abs();
+                max = max.max(d);
+                sum += d;
+                within1 += usize::from(d <= 1.0);
+                seen.insert(a >> 12);
+            }
+            edges += l.table.len();
+            println!("frame {index} layer {k}: {} atomic edges", l.table.len());
+        }
+    }
+    let f1 = within1 as f64 / edges as f64;
+    println!(
+        "{edges} edges: {f1:.4} within 1 LSB, mean |fixed - float| {:.3} LSB, max {max:.0} LSB, \
+         {} of 16 strength bands used",
+        sum / edges as f64,
+        seen.len()
+    );
+    assert!(f1 >= MIN_AFFINITY_WITHIN_1, "{f1}");
+    assert!(sum / edges as f64 <= MAX_AFFINITY_MEAN_LSB);
+    assert!(seen.len() >= 8, "{seen:?}");
+}
+
+/// Bounds of [`affinity_core_matches_float_on_real_layers`], set near what it measures (2
+/// frames x 2 layers, 3697 edges: 0.547 within 1 LSB, mean 52.7 LSB, max 1018 LSB). An edge
+/// pools a few hundred leaf predictions, and the float channels send some walks to another
+/// leaf (a feature within rounding of its threshold), so half the edges move by more than a
+/// rounding, by 0.08 % of the range on average. Given the core's leaves, the float counts
+/// give the core's strengths to the rounding (asserted above).
+const MIN_AFFINITY_WITHIN_1: f64 = 0.5;
+const MAX_AFFINITY_MEAN_LSB: f64 = 64.0;
+
+/// With the affinity flag, the detector's occlusion map is the release blend of its own
+/// scores and the UCM of the core's `1 − A_st`, and it differs from the mean-strength UCM's.
+#[test]
+fn detector_merges_by_affinity_behind_the_flag() {
+    let cfg = DetectorConfig::default();
+    let (aff, mean) = (
+        partial_bundle(true, true, true),
+        partial_bundle(true, true, false),
+    );
+    let (ma, mm) = (
+        Models::partial(&aff).unwrap(),
+        Models::partial(&mean).unwrap(),
+    );
+    let model = ma.occlusion.unwrap();
+    let mut changed = 0usize;
+    let rgb = test_frame(0);
+    for (l, b) in layers_of(&ma, &cfg, &rgb)
+        .iter()
+        .zip(layers_of(&mm, &cfg, &rgb))
+    {
+        assert_eq!(l.table, b.table);
+        let (w, h) = (l.w, l.h);
+        let mut scores = vec![0u16; l.table.len()];
+        tod_core::occlusion::score(&model, &l.features, &mut scores).unwrap();
+        let o: Vec<u16> = l
+            .edge_id
+            .iter()
+            .map(|&id| usize::from(id).checked_sub(1).map_or(0, |k| scores[k]))
+            .collect();
+        let levels = core_levels(l.regions, &l.table, &core_affinity(&ma, l));
+        let mut u = vec![0u16; w * h];
+        paint(ImageView::new(&l.edge_id, w, h).unwrap(), &levels, &mut u).unwrap();
+        let mut want = vec![0u16; w * h];
+        tod_core::occlusion::fuse_with_ucm(
+            ImageView::new(&o, w, h).unwrap(),
+            ImageView::new(&u, w, h).unwrap(),
+            &mut want,
+        )
+        .unwrap();
+        assert_eq!(l.occlusion, want);
+        changed += l
+            .occlusion
+            .iter()
+            .zip(&b.occlusion)
+            .filter(|(x, y)| x != y)
+            .count();
+    }
+    println!("{changed} occlusion pixels differ from the mean-strength UCM's");
+    assert!(changed > 1000);
+}
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(200))]

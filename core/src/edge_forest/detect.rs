@@ -1133,7 +1133,7 @@ fn edge_map(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     extern crate std;
     use super::*;
     use crate::edge_forest::features::{tap, Tap, FEATURES};
@@ -1142,7 +1142,7 @@ mod tests {
 
     /// An `EDGF` section of one tree that is one leaf (`segments`, a g x g `segmentation`,
     /// three `bands`).
-    fn one_leaf_section(
+    pub(crate) fn one_leaf_section(
         g: usize,
         segments: u8,
         segmentation: &[u8],

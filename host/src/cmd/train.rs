@@ -47,6 +47,12 @@ pub struct Args {
     /// the bundle (CONF flags bit 1), so `tod detect` uses it too.
     #[arg(long)]
     pub ucm: bool,
+    /// With --ucm: the UCM merges by the boundary strength 1 − A_st, the superpixels'
+    /// affinities under the edge forest's leaf segmentations (the release's UCM), instead of
+    /// the mean fused strength along each atomic edge; CONF flags bit 2. Computes the edge
+    /// channels a second time per layer: slower.
+    #[arg(long, requires = "ucm")]
+    pub ucm_affinity: bool,
     /// Each layer's proposal search keeps to the centre rows and sizes of its own cluster's
     /// training obstacles (widened; per-layer limits in the size prior, SPRI version 2)
     /// instead of every size its region's rows admit: fewer windows, far less search time.
@@ -56,7 +62,7 @@ pub struct Args {
     /// this bundle instead of learning them; only the occlusion classifier and the regressor
     /// are trained on --dataset. Keeps a deployed bundle's speed and memory while training
     /// on other or more frames. The dataset's frames must be the bundle's size.
-    #[arg(long, conflicts_with_all = ["layers", "shifts", "fusion", "plain_edges", "ucm", "layer_prior"])]
+    #[arg(long, conflicts_with_all = ["layers", "shifts", "fusion", "plain_edges", "ucm", "ucm_affinity", "layer_prior"])]
     pub geometry: Option<PathBuf>,
     /// Trees of the regression forest.
     #[arg(long)]
@@ -90,6 +96,7 @@ pub fn run(args: Args) -> Result<()> {
         shifts: args.shifts.clone(),
         plain_edges: args.plain_edges,
         ucm_contours: args.ucm,
+        ucm_affinity: args.ucm_affinity,
         layer_prior: args.layer_prior,
         geometry: args.geometry.clone(),
         limit: args.limit,

@@ -100,6 +100,33 @@ fn walk(
     }
 }
 
+/// The leaves of every grid location of a `w` x `h` frame: `(gw, gh, leaves)` with
+/// `leaves[(r · gw + c) · T + t]` the leaf index the location's t-th tree reaches (T trees
+/// per location, chosen by the location's parity as in [`votes`]).
+pub fn leaf_grid(
+    forest: &EdgeForest,
+    rgb: &[[u8; 3]],
+    w: usize,
+    h: usize,
+) -> (usize, usize, Vec<usize>) {
+    let (padded, pw, ph) = pad(rgb, w, h);
+    let (reg, sim) = channels(&padded, pw, ph);
+    let (gw, gh) = ((pw - 32).div_ceil(2), (ph - 32).div_ceil(2));
+    let cw = pw / 2;
+    let per = usize::from(forest.shape.trees_per_location);
+    let trees = forest.trees.len();
+    let mut leaves = Vec::with_capacity(gw * gh * per);
+    for r in 0..gh {
+        for c in 0..gw {
+            for t in 0..per {
+                let tree = (((r + c) % 2) * per + t) % trees;
+                leaves.push(walk(forest, tree, &reg, &sim, cw, r, c));
+            }
+        }
+    }
+    (gw, gh, leaves)
+}
+
 /// Triangle-smoothed (r = 1) RGB of the padded frame, in [0, 1], for sharpening.
 pub fn smooth_rgb(rgb: &[[u8; 3]], w: usize, h: usize) -> [Vec<f64>; 3] {
     std::array::from_fn(|k| {

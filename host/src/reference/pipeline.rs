@@ -529,7 +529,20 @@ impl Run<'_> {
             let o = if self.models.config.ucm_contours
                 && self.cfg.occlusion_blend == OcclusionBlend::Release
             {
-                let u = super::ucm::ucm_map(regions, &table, &fused, &edge_id);
+                let u = if self.models.config.ucm_affinity {
+                    let strength = super::affinity::boundary_strength(
+                        &self.float.edges,
+                        &l.rgb,
+                        &labels,
+                        ww,
+                        wh,
+                        &table,
+                    );
+                    let levels = super::ucm::contours(regions, &table, &strength);
+                    super::ucm::paint(&edge_id, &levels)
+                } else {
+                    super::ucm::ucm_map(regions, &table, &fused, &edge_id)
+                };
                 release_with_ucm(&u, &edge_id, &scores)
             } else {
                 occlusion_of_scores(self.cfg.occlusion_blend, &fused, &edge_id, &scores)

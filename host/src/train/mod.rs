@@ -49,6 +49,9 @@ pub struct TrainParams {
     pub plain_edges: bool,
     /// The release blend's U from the ultrametric contour map (CONF flags bit 1).
     pub ucm_contours: bool,
+    /// With `ucm_contours`: the UCM's boundary strength is `1 − A_st` from the edge forest's
+    /// leaf segmentations (CONF flags bit 2).
+    pub ucm_affinity: bool,
     /// Ridge penalty of the occlusion classifier.
     pub ridge_gamma: f64,
     /// Regression forest.
@@ -87,6 +90,7 @@ impl Default for TrainParams {
             fusion: FusionMode::FarToNear,
             plain_edges: false,
             ucm_contours: false,
+            ucm_affinity: false,
             ridge_gamma: 1.0,
             forest: regressor::ForestParams::default(),
             prior_bands: 3,
@@ -207,6 +211,7 @@ fn learn_geometry(
         .map_err(|e| anyhow::anyhow!("layers: {e}"))?;
     conf.plain_edges = params.plain_edges;
     conf.ucm_contours = params.ucm_contours;
+    conf.ucm_affinity = params.ucm_contours && params.ucm_affinity;
     let mut conf_bytes = vec![0u8; 128];
     let n = conf.encode(&mut conf_bytes).context("encoding CONF")?;
     conf_bytes.truncate(n);
