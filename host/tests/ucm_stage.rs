@@ -350,6 +350,46 @@ fn test_frame(index: u64) -> Vec<[u8; 3]> {
     f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect()
 }
 
+/// The layer's occlusion scores under `model`, and O: each atomic edge's score on its pixels.
+fn painted_scores(
+    model: &tod_core::occlusion::OcclusionModel<'_>,
+    l: &LayerData,
+) -> (Vec<u16>, Vec<u16>) {
+    let mut scores = vec![0u16; l.table.len()];
+    tod_core::occlusion::score(model, &l.features, &mut scores).unwrap();
+    let o = l
+        .edge_id
+        .iter()
+        .map(|&id| usize::from(id).checked_sub(1).map_or(0, |k| scores[k]))
+        .collect();
+    (scores, o)
+}
+
+/// The core's UCM of per-edge `strength` on the layer's pixels.
+fn ucm_pixels(l: &LayerData, strength: &[u16]) -> Vec<u16> {
+    let levels = core_levels(l.regions, &l.table, strength);
+    let mut u = vec![0u16; l.w * l.h];
+    paint(
+        ImageView::new(&l.edge_id, l.w, l.h).unwrap(),
+        &levels,
+        &mut u,
+    )
+    .unwrap();
+    u
+}
+
+/// The release blend `fuse_with_ucm(O, U)` of a layer.
+fn blend(l: &LayerData, o: &[u16], u: &[u16]) -> Vec<u16> {
+    let mut out = vec![0u16; l.w * l.h];
+    tod_core::occlusion::fuse_with_ucm(
+        ImageView::new(o, l.w, l.h).unwrap(),
+        ImageView::new(u, l.w, l.h).unwrap(),
+        &mut out,
+    )
+    .unwrap();
+    out
+}
+
 /// The detector's release blend: with the flag, its occlusion map is exactly
 /// `fuse_with_ucm(O, UCM)` of its own stages; without it, `fuse_with_ucm(O, E on the
 /// boundary)` as before, and every stage up to the occlusion features is the same either way.
@@ -377,31 +417,9 @@ fn detector_blends_the_ucm_behind_the_flag() {
             assert_eq!(l.table, b.table);
             assert_eq!(l.features, b.features);
             let (w, h) = (l.w, l.h);
-            let e = l.table.len();
-            let mut scores = vec![0u16; e];
-            tod_core::occlusion::score(&model, &l.features, &mut scores).unwrap();
-            let o: Vec<u16> = l
-                .edge_id
-                .iter()
-                .map(|&id| usize::from(id).checked_sub(1).map_or(0, |k| scores[k]))
-                .collect();
-            let levels = core_levels(
-                l.regions,
-                &l.table,
-                &core_strength(&l.fused, &l.edge_id, w, h, e),
-            );
-            let mut u = vec![0u16; w * h];
-            paint(ImageView::new(&l.edge_id, w, h).unwrap(), &levels, &mut u).unwrap();
-            let fuse = |u: &[u16]| {
-                let mut out = vec![0u16; w * h];
-                tod_core::occlusion::fuse_with_ucm(
-                    ImageView::new(&o, w, h).unwrap(),
-                    ImageView::new(u, w, h).unwrap(),
-                    &mut out,
-                )
-                .unwrap();
-                out
-            };
+            let (scores, o) = painted_scores(&model, l);
+            let u = ucm_pixels(l, &core_strength(&l.fused, &l.edge_id, w, h, l.table.len()));
+            let fuse = |u: &[u16]| blend(l, &o, u);
             assert_eq!(l.occlusion, fuse(&u));
             let e_on: Vec<u16> = l
                 .fused
@@ -509,7 +527,7 @@ fn affinity_core_matches_float_on_real_layers() {
             // rounding.
             let (gw, gh, leaves) = core_leaves(&models, l);
             let given = tod_host::reference::affinity::strength_of_counts(
-                &tod_host::reference::affinity::pair_counts_of_leaves(
+                &tod_host::reference::affinity::pair_counts(
                     &float_forest,
                     (gw, gh, &leaves),
                     &l.labels,
@@ -574,25 +592,9 @@ fn detector_merges_by_affinity_behind_the_flag() {
         .zip(layers_of(&mm, &cfg, &rgb))
     {
         assert_eq!(l.table, b.table);
-        let (w, h) = (l.w, l.h);
-        let mut scores = vec![0u16; l.table.len()];
-        tod_core::occlusion::score(&model, &l.features, &mut scores).unwrap();
-        let o: Vec<u16> = l
-            .edge_id
-            .iter()
-            .map(|&id| usize::from(id).checked_sub(1).map_or(0, |k| scores[k]))
-            .collect();
-        let levels = core_levels(l.regions, &l.table, &core_affinity(&ma, l));
-        let mut u = vec![0u16; w * h];
-        paint(ImageView::new(&l.edge_id, w, h).unwrap(), &levels, &mut u).unwrap();
-        let mut want = vec![0u16; w * h];
-        tod_core::occlusion::fuse_with_ucm(
-            ImageView::new(&o, w, h).unwrap(),
-            ImageView::new(&u, w, h).unwrap(),
-            &mut want,
-        )
-        .unwrap();
-        assert_eq!(l.occlusion, want);
+        let (_, o) = painted_scores(&model, l);
+        let u = ucm_pixels(l, &core_affinity(&ma, l));
+        assert_eq!(l.occlusion, blend(l, &o, &u));
         changed += l
             .occlusion
             .iter()

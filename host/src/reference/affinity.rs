@@ -15,23 +15,10 @@ use tod_core::affinity::MAX_LOCAL;
 use tod_core::atomic_edges::AtomicEdge;
 use tod_core::edge_forest::pad::PAD;
 
-/// `(same, pairs)` pixel-pair counts per atomic edge of `table` for a `w` x `h` layer
-/// (`rgb`, `labels`), with the leaves the float channels reach.
+/// `(same, pairs)` pixel-pair counts per atomic edge of `table` for a `w` x `h` layer's
+/// `labels`, under the leaves `(gw, gh, leaves)` (as [`leaf_grid`] returns them; given, so
+/// that the counting can be checked apart from the tree walks).
 pub fn pair_counts(
-    forest: &EdgeForest,
-    rgb: &[[u8; 3]],
-    labels: &[u16],
-    w: usize,
-    h: usize,
-    table: &[AtomicEdge],
-) -> Vec<(u64, u64)> {
-    let (gw, gh, leaves) = leaf_grid(forest, rgb, w, h);
-    pair_counts_of_leaves(forest, (gw, gh, &leaves), labels, w, h, table)
-}
-
-/// [`pair_counts`] with given leaves (`(gw, gh, leaves)` as [`leaf_grid`] returns them), so
-/// that the counting can be checked apart from the tree walks.
-pub fn pair_counts_of_leaves(
     forest: &EdgeForest,
     (gw, gh, leaves): (usize, usize, &[usize]),
     labels: &[u16],
@@ -100,7 +87,8 @@ pub fn pair_counts_of_leaves(
     counts
 }
 
-/// Boundary strength `1 − A_st` in [0, 1] per atomic edge (1 where no window sees the edge).
+/// Boundary strength `1 − A_st` in [0, 1] per atomic edge of a `w` x `h` layer (`rgb`,
+/// `labels`), with the leaves the float channels reach (1 where no window sees the edge).
 pub fn boundary_strength(
     forest: &EdgeForest,
     rgb: &[[u8; 3]],
@@ -109,7 +97,8 @@ pub fn boundary_strength(
     h: usize,
     table: &[AtomicEdge],
 ) -> Vec<f64> {
-    strength_of_counts(&pair_counts(forest, rgb, labels, w, h, table))
+    let (gw, gh, leaves) = leaf_grid(forest, rgb, w, h);
+    strength_of_counts(&pair_counts(forest, (gw, gh, &leaves), labels, w, h, table))
 }
 
 /// `1 − same / pairs` per edge (1 where `pairs` is 0).
