@@ -7,10 +7,14 @@
 //! superpixels `s` and `t` that share an atomic edge, the prediction says how often a pixel of
 //! `s` and a pixel of `t` lie in the same segment: `same = Σ_k n_sk · n_tk` out of
 //! `pairs = n_s · n_t` pixel pairs (`n_sk` the pixels of `s` in segment `k`). The affinity of
-//! the atomic edge is the pooled ratio over every window and tree,
+//! the atomic edge is the pooled ratio over the windows and trees,
 //! `A_st = Σ same / Σ pairs`, and its boundary strength `1 − A_st` in **Q0.16** (rounded,
 //! halves up; 65535 for an edge no window sees). Sums are exact integers (`u64`), so the
 //! result depends only on the leaves reached, not on any order of accumulation.
+//!
+//! Sampling, for speed: the windows of every [`ROW_STEP`]-th grid row (all columns), and in
+//! each window the pixels of every [`PIXEL_STEP`]-th row and column. A pixel is still seen by
+//! 16 windows of each of the 4 trees of its location parity, which is plenty for a ratio.
 //!
 //! The trees of a location are those of the edge map ([`crate::edge_forest::detect`]: the
 //! location's parity picks the half of the forest). A window's pixels outside the layer
@@ -25,9 +29,9 @@
 use crate::arena::{bytes_for, Arena};
 use crate::atomic_edges::AtomicEdge;
 use crate::channels::{self, Channels};
-use crate::edge_forest::detect::{grid_size, too_large};
+use crate::edge_forest::detect::{grid_size, too_large, Taps, WALK_LANES};
 use crate::edge_forest::model::{EdgeForestModel, IMAGE_PATCH, STRIDE};
-use crate::edge_forest::{features, pad};
+use crate::edge_forest::pad;
 use crate::{Error, ImageView};
 
 /// Most distinct superpixels counted in one window.
@@ -35,6 +39,14 @@ pub const MAX_LOCAL: usize = 16;
 
 /// Local index of a pixel that is not counted.
 const SKIP: u8 = u8::MAX;
+
+/// Window pixels sampled: every `PIXEL_STEP`-th row and column of the g x g window, from
+/// the first (64 of 256 for g = 16).
+pub const PIXEL_STEP: usize = 2;
+
+/// Grid rows sampled: every `ROW_STEP`-th row of locations, from the first, all columns (so
+/// both halves of the forest take part).
+pub const ROW_STEP: usize = 2;
 
 /// Bytes of scratch [`boundary_strength`] needs for a `width` x `height` layer with `edges`
 /// atomic edges (monotone in all three).
@@ -104,7 +116,7 @@ pub fn boundary_strength(
     let mut arena = Arena::new(work);
     let same: &mut [u64] = arena.take(e)?;
     let pairs: &mut [u64] = arena.take(e)?;
-    accumulate(model, &ch, (pw, ph), labels, table, same, pairs);
+    accumulate(model, &ch, (pw, ph), labels, table, same, pairs)?;
     for ((o, &s), &p) in out[..e].iter_mut().zip(same.iter()).zip(pairs.iter()) {
         *o = strength(s, p);
     }
@@ -121,7 +133,8 @@ pub fn strength(same: u64, pairs: u64) -> u16 {
     (65536u128.saturating_sub(a)).min(65535) as u16
 }
 
-/// Adds every window's and tree's pixel-pair counts to `same` and `pairs` (per atomic edge).
+/// Adds the sampled windows' and their trees' pixel-pair counts to `same` and `pairs` (per
+/// atomic edge); `ParameterOutOfRange` for channel planes too large for the feature table.
 fn accumulate(
     model: &EdgeForestModel<'_>,
     ch: &Channels<'_>,
@@ -130,57 +143,70 @@ fn accumulate(
     table: &[AtomicEdge],
     same: &mut [u64],
     pairs: &mut [u64],
-) {
+) -> Result<(), Error> {
     let (w, h) = (labels.width(), labels.height());
     let g = model.out();
     let (gw, gh) = grid_size(pw, ph);
     let (trees, per_loc) = (model.trees(), model.trees_per_location());
+    let Some(taps) = Taps::new(ch) else {
+        return Err(Error::ParameterOutOfRange);
+    };
     // Vote-map position of the window's first pixel, minus the layer's offset in the padded
     // frame: window pixel (i, j) of location (r, c) is layer pixel
     // (STRIDE·r + i − off, STRIDE·c + j − off).
     let off = pad::PAD - (IMAGE_PATCH - g) / 2;
-    // Per window pixel, the local index of its superpixel (SKIP: outside the layer or beyond
-    // MAX_LOCAL); the window's superpixels; per (segment, local superpixel) the pixel count.
-    let mut local = [SKIP; 256];
+    // The window's sampled pixels inside the layer whose superpixel is counted: their index
+    // in the leaf's segmentation and the superpixel's local index; the window's superpixels;
+    // per (segment, local superpixel) the pixel count.
+    let mut samples = [(0u8, 0u8); 256];
     let mut ids = [0u16; MAX_LOCAL];
     let mut hist = [[0u32; MAX_LOCAL]; 256];
     let mut used = [false; 256];
     let mut segs_seen = [0u8; 256];
-    for r in 0..gh {
+    for r in (0..gh).step_by(ROW_STEP) {
         for c in 0..gw {
             let mut count = 0usize;
+            let mut n = 0usize;
             // The last label seen and its slot: runs of one label are the common case.
             let mut last: Option<(u16, u8)> = None;
-            for i in 0..g {
-                let y = (STRIDE * r + i).checked_sub(off).filter(|&y| y < h);
-                let row = y.and_then(|y| labels.row(y));
-                for j in 0..g {
-                    let x = (STRIDE * c + j).checked_sub(off).filter(|&x| x < w);
-                    let l = match (row, x) {
-                        (Some(row), Some(x)) => row.get(x).copied(),
-                        _ => None,
+            for i in (0..g).step_by(PIXEL_STEP) {
+                let Some(row) = (STRIDE * r + i)
+                    .checked_sub(off)
+                    .filter(|&y| y < h)
+                    .and_then(|y| labels.row(y))
+                else {
+                    continue;
+                };
+                for j in (0..g).step_by(PIXEL_STEP) {
+                    let Some(&l) = (STRIDE * c + j)
+                        .checked_sub(off)
+                        .filter(|&x| x < w)
+                        .and_then(|x| row.get(x))
+                    else {
+                        continue;
                     };
-                    let slot = local.get_mut(i * g + j);
-                    let Some(slot) = slot else { continue };
-                    *slot = SKIP;
-                    let Some(l) = l else { continue };
-                    if let Some((m, k)) = last {
-                        if m == l {
-                            *slot = k;
-                            continue;
+                    let k = match last {
+                        Some((m, k)) if m == l => k,
+                        _ => {
+                            let k = match ids[..count].iter().position(|&m| m == l) {
+                                Some(k) => k as u8,
+                                None if count < MAX_LOCAL => {
+                                    ids[count] = l;
+                                    count += 1;
+                                    (count - 1) as u8
+                                }
+                                None => SKIP,
+                            };
+                            last = Some((l, k));
+                            k
+                        }
+                    };
+                    if k != SKIP {
+                        if let Some(slot) = samples.get_mut(n) {
+                            *slot = ((i * g + j) as u8, k);
+                            n += 1;
                         }
                     }
-                    let known = ids[..count].iter().position(|&m| m == l);
-                    *slot = match known {
-                        Some(k) => k as u8,
-                        None if count < MAX_LOCAL => {
-                            ids[count] = l;
-                            count += 1;
-                            (count - 1) as u8
-                        }
-                        None => SKIP,
-                    };
-                    last = Some((l, *slot));
                 }
             }
             if count < 2 {
@@ -205,47 +231,57 @@ fn accumulate(
             if n_edges == 0 {
                 continue;
             }
+            // Sampled pixels per local superpixel: the same for every tree of the window.
+            let mut size = [0u64; MAX_LOCAL];
+            for &(_, k) in &samples[..n] {
+                if let Some(v) = size.get_mut(usize::from(k)) {
+                    *v += 1;
+                }
+            }
             let parity = (r + c) % 2;
-            for t in 0..per_loc {
-                let tree = (parity * per_loc + t) % trees;
-                let leaf = model.walk(tree, |f| features::value(ch, f, r, c));
-                let seg = model.segmentation(leaf);
-                // Per segment seen, the pixels of each local superpixel.
-                let mut n_segs = 0;
-                for (p, &k) in local.iter().take(g * g).enumerate() {
-                    if k == SKIP {
-                        continue;
+            let base = r * ch.width + c;
+            // The location's trees, walked [`WALK_LANES`] at a time in lock-step.
+            for first in (0..per_loc).step_by(WALK_LANES) {
+                let lanes: [usize; WALK_LANES] = core::array::from_fn(|l| {
+                    (parity * per_loc + (first + l).min(per_loc - 1)) % trees
+                });
+                let leaves = model.walk_lanes(lanes, |_, f| taps.value(ch, base, f));
+                for &leaf in leaves.iter().take(per_loc - first) {
+                    let seg = model.segmentation(leaf);
+                    // Per segment seen, the pixels of each local superpixel.
+                    let mut n_segs = 0;
+                    for &(p, k) in &samples[..n] {
+                        let sgm = usize::from(seg.get(usize::from(p)).copied().unwrap_or(0));
+                        if !used[sgm] {
+                            used[sgm] = true;
+                            hist[sgm] = [0; MAX_LOCAL];
+                            segs_seen[n_segs] = sgm as u8;
+                            n_segs += 1;
+                        }
+                        hist[sgm][usize::from(k)] += 1;
                     }
-                    let sgm = usize::from(seg.get(p).copied().unwrap_or(0));
-                    if !used[sgm] {
-                        used[sgm] = true;
-                        hist[sgm] = [0; MAX_LOCAL];
-                        segs_seen[n_segs] = sgm as u8;
-                        n_segs += 1;
+                    for &(s, t, k) in &edges[..n_edges] {
+                        let (s, t) = (usize::from(s), usize::from(t));
+                        let st: u64 = segs_seen[..n_segs]
+                            .iter()
+                            .map(|&sg| {
+                                let row = &hist[usize::from(sg)];
+                                u64::from(row[s]) * u64::from(row[t])
+                            })
+                            .sum();
+                        if let (Some(sm), Some(pr)) = (same.get_mut(k), pairs.get_mut(k)) {
+                            *sm += st;
+                            *pr += size[s] * size[t];
+                        }
                     }
-                    hist[sgm][usize::from(k)] += 1;
-                }
-                for &(s, t, k) in &edges[..n_edges] {
-                    let (s, t) = (usize::from(s), usize::from(t));
-                    let (mut ns, mut nt, mut st) = (0u64, 0u64, 0u64);
                     for &sg in &segs_seen[..n_segs] {
-                        let row = &hist[usize::from(sg)];
-                        let (a, b) = (u64::from(row[s]), u64::from(row[t]));
-                        ns += a;
-                        nt += b;
-                        st += a * b;
+                        used[usize::from(sg)] = false;
                     }
-                    if let (Some(sm), Some(pr)) = (same.get_mut(k), pairs.get_mut(k)) {
-                        *sm += st;
-                        *pr += ns * nt;
-                    }
-                }
-                for &sg in &segs_seen[..n_segs] {
-                    used[usize::from(sg)] = false;
                 }
             }
         }
     }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -299,11 +335,14 @@ mod tests {
     /// A leaf split into left and right halves (columns < 8 and ≥ 8). Regions split at the
     /// layer's column 20: a window's segment boundary lies on the region boundary only in the
     /// windows centred on it, so pairs across it are mostly in different segments, not all.
-    /// A checkerboard leaf puts about half of any pair set in one segment.
+    /// A checkerboard leaf of 2x2 squares (the sampled pixels alternate) puts about half of
+    /// any pair set in one segment.
     #[test]
     fn split_leaves_separate_pairs() {
         let halves: Vec<u8> = (0..G * G).map(|p| u8::from(p % G >= 8)).collect();
-        let chess: Vec<u8> = (0..G * G).map(|p| ((p / G + p % G) % 2) as u8).collect();
+        let chess: Vec<u8> = (0..G * G)
+            .map(|p| ((p / G / 2 + p % G / 2) % 2) as u8)
+            .collect();
         let (w, h) = (40, 30);
         let lr = |x: usize, _: usize| u16::from(x >= 20);
         let split = strengths(&halves, 2, (w, h), lr, &[edge(0, 1)]);

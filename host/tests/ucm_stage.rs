@@ -511,6 +511,7 @@ fn affinity_core_matches_float_on_real_layers() {
     let cfg = DetectorConfig::default();
     let (mut edges, mut within1, mut max, mut sum) = (0usize, 0usize, 0.0f64, 0.0f64);
     let mut seen = std::collections::BTreeSet::new();
+    let mut unseen = 0usize;
     for index in 0..2 {
         let rgb = test_frame(index);
         for (k, l) in layers_of(&models, &cfg, &rgb).iter().enumerate() {
@@ -537,8 +538,10 @@ fn affinity_core_matches_float_on_real_layers() {
                 ),
             );
             for (&a, &b) in fixed.iter().zip(&given) {
-                assert!((f64::from(a) - b * 65536.0).abs() <= 0.5 + 1e-9, "{a} {b}");
+                let b = (b * 65536.0).min(65535.0);
+                assert!((f64::from(a) - b).abs() <= 0.5 + 1e-9, "{a} {b}");
             }
+            unseen += fixed.iter().filter(|&&a| a == u16::MAX).count();
             for (&a, &b) in fixed.iter().zip(&float) {
                 let d = (f64::from(a) - (b * 65536.0).min(65535.0)).abs();
                 max = max.max(d);
@@ -553,7 +556,7 @@ fn affinity_core_matches_float_on_real_layers() {
     let f1 = within1 as f64 / edges as f64;
     println!(
         "{edges} edges: {f1:.4} within 1 LSB, mean |fixed - float| {:.3} LSB, max {max:.0} LSB, \
-         {} of 16 strength bands used",
+         {} of 16 strength bands used, {unseen} edges at full strength",
         sum / edges as f64,
         seen.len()
     );
@@ -563,13 +566,14 @@ fn affinity_core_matches_float_on_real_layers() {
 }
 
 /// Bounds of [`affinity_core_matches_float_on_real_layers`], set near what it measures (2
-/// frames x 2 layers, 3697 edges: 0.547 within 1 LSB, mean 52.7 LSB, max 1018 LSB). An edge
-/// pools a few hundred leaf predictions, and the float channels send some walks to another
-/// leaf (a feature within rounding of its threshold), so half the edges move by more than a
-/// rounding, by 0.08 % of the range on average. Given the core's leaves, the float counts
-/// give the core's strengths to the rounding (asserted above).
-const MIN_AFFINITY_WITHIN_1: f64 = 0.5;
-const MAX_AFFINITY_MEAN_LSB: f64 = 64.0;
+/// frames x 2 layers, 3697 edges: 0.717 within 1 LSB, mean 58.3 LSB, max 2279 LSB; 3 edges
+/// at full strength, which no sampled window sees). An edge pools tens to hundreds of leaf
+/// predictions, and the float channels send some walks to another leaf (a feature within
+/// rounding of its threshold), so some edges move by more than a rounding, by 0.09 % of the
+/// range on average. Given the core's leaves, the float counts give the core's strengths to
+/// the rounding (asserted above).
+const MIN_AFFINITY_WITHIN_1: f64 = 0.65;
+const MAX_AFFINITY_MEAN_LSB: f64 = 72.0;
 
 /// With the affinity flag, the detector's occlusion map is the release blend of its own
 /// scores and the UCM of the core's `1 − A_st`, and it differs from the mean-strength UCM's.

@@ -213,6 +213,67 @@ pub fn tap_offsets(f: usize, w: usize, n: usize) -> Option<(bool, usize, usize)>
     ))
 }
 
+/// Every feature's read offsets for one frame's channels, so that a split costs a table load
+/// rather than a decoding: pixel features by their id's fixed arithmetic, pairwise ones from
+/// a table of their two offsets with the channel's plane offset added (the decoding of
+/// [`tap_offsets`], 31 KB).
+pub(crate) struct Taps {
+    width: usize,
+    plane: usize,
+    pair: [(u32, u32); PAIRS * CHANNELS],
+}
+
+impl Taps {
+    /// The offsets for `ch`, or `None` when an offset would not fit in 32 bits (channel
+    /// planes beyond those of the frames `detect` accepts, sides up to MAX_SIDE: 13 planes of
+    /// at most (16384 + 32)^2 values), which are refused rather than decoded another way.
+    pub(crate) fn new(ch: &Channels<'_>) -> Option<Self> {
+        let (cw, cn) = (ch.width, ch.width * ch.height);
+        let fits = CHANNELS
+            .checked_mul(cn)
+            .and_then(|n| n.checked_add(PATCH * cw + PATCH))
+            .is_some_and(|n| u32::try_from(n).is_ok());
+        if !fits {
+            return None;
+        }
+        let pair_at: [(usize, usize); PAIRS] = PAIR_CELLS.map(|[ra, ca, rb, cb]| {
+            (
+                usize::from(ra) * cw + usize::from(ca),
+                usize::from(rb) * cw + usize::from(cb),
+            )
+        });
+        let mut pair = [(0u32, 0u32); PAIRS * CHANNELS];
+        for (g, t) in pair.iter_mut().enumerate() {
+            let ((a, b), z) = (pair_at[g % PAIRS], (g / PAIRS) * cn);
+            *t = ((z + a) as u32, (z + b) as u32);
+        }
+        Some(Self {
+            width: cw,
+            plane: cn,
+            pair,
+        })
+    }
+
+    /// Feature `f`'s value at the patch whose corner is channel offset `base` (any id is
+    /// safe to pass: unknown ones read 0 or a value that is ignored; ids were validated at
+    /// parse, so a pairwise id's channel is below `CHANNELS`).
+    #[inline]
+    pub(crate) fn value(&self, ch: &Channels<'_>, base: usize, f: usize) -> i32 {
+        let at = |buf: &[u16], i: usize| buf.get(i).map_or(0, |&v| i32::from(v));
+        if f < PIXEL_FEATURES {
+            let pixel =
+                (f / (PATCH * PATCH)) * self.plane + (f % PATCH) * self.width + (f / PATCH) % PATCH;
+            return at(ch.reg, base + pixel);
+        }
+        let (a, b) = self
+            .pair
+            .get(f - PIXEL_FEATURES)
+            .copied()
+            .unwrap_or_default();
+        at(ch.sim, base + a as usize) - at(ch.sim, base + b as usize)
+    }
+}
+
 /// Smooths the padded RGB frame for sharpening: 3 planes of `u16` Q8.8, triangle r = 1.
 pub fn smooth_rgb(
     rgb: ImageView<'_, [u8; 3]>,
@@ -242,7 +303,7 @@ pub fn smooth_rgb(
 
 /// Trees walked at once per location ([`EdgeForestModel::walk_lanes`]; the trained forests
 /// evaluate 4 per location).
-const WALK_LANES: usize = 4;
+pub(crate) const WALK_LANES: usize = 4;
 
 /// Most segments a leaf can have (labels are bytes).
 const MAX_SEGMENTS: usize = 256;
@@ -277,9 +338,8 @@ pub fn votes(
         });
     }
     votes[..vw * vh].fill(0);
-    let (cw, cn) = (ch.width, ch.width * ch.height);
+    let cw = ch.width;
     let (trees, per_loc) = (model.trees(), model.trees_per_location());
-    let at = |buf: &[u16], i: usize| buf.get(i).map_or(0, |&v| i32::from(v));
     let margin = (IMAGE_PATCH - g) / 2;
     // The leaf's segmentation with a border of `OUTSIDE` labels (`G` = g + 2 wide), so that
     // the four neighbours of every window pixel are plain loads.
@@ -311,45 +371,10 @@ pub fn votes(
             | u64::from(i + 1 < g) << DOWN;
     }
     let planes_n = pw * ph;
-    // Read offsets of the pairwise features relative to their plane's patch corner (the same
-    // decoding as [`tap_offsets`], once per frame). Feature ids were validated at parse, so a
-    // pairwise id's channel is below `CHANNELS`.
-    let pair_at: [(usize, usize); PAIRS] = PAIR_CELLS.map(|[ra, ca, rb, cb]| {
-        (
-            usize::from(ra) * cw + usize::from(ca),
-            usize::from(rb) * cw + usize::from(cb),
-        )
-    });
-    // The same offsets with the channel's plane offset added, for every pairwise feature, so
-    // that a pairwise split is one table load instead of a division, a remainder and a
-    // product (31 KB of stack). Every offset fits in 32 bits for the frames `detect` accepts
-    // (sides up to MAX_SIDE: 13 planes of at most (16384 + 32)^2 values); larger channel
-    // planes are refused rather than decoded another way.
-    let fits = CHANNELS
-        .checked_mul(cn)
-        .and_then(|n| n.checked_add(PATCH * cw + PATCH))
-        .is_some_and(|n| u32::try_from(n).is_ok());
-    if !fits {
+    let Some(taps) = Taps::new(ch) else {
         return Err(Error::ParameterOutOfRange);
-    }
-    let mut pair_taps = [(0u32, 0u32); PAIRS * CHANNELS];
-    for (g, t) in pair_taps.iter_mut().enumerate() {
-        let ((a, b), z) = (pair_at[g % PAIRS], (g / PAIRS) * cn);
-        *t = ((z + a) as u32, (z + b) as u32);
-    }
-    // A feature's value at the patch whose corner is channel offset `base` (any id is safe
-    // to pass: unknown ones read 0 or a value that is ignored).
-    let value = |base: usize, f: usize| {
-        if f < PIXEL_FEATURES {
-            let pixel = (f / (PATCH * PATCH)) * cn + (f % PATCH) * cw + (f / PATCH) % PATCH;
-            return at(ch.reg, base + pixel);
-        }
-        let (a, b) = pair_taps
-            .get(f - PIXEL_FEATURES)
-            .copied()
-            .unwrap_or_default();
-        at(ch.sim, base + a as usize) - at(ch.sim, base + b as usize)
     };
+    let value = |base: usize, f: usize| taps.value(ch, base, f);
     // Locations of one parity of a row use the same trees: a group of [`WALK_LANES`] of
     // them (columns c, c + 2, ...) walks each of its trees in lock-step, so that the walks
     // share node records and read neighbouring channel values. The votes are counts (+0 or

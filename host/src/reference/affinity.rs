@@ -4,14 +4,15 @@
 //! strength is one minus that ratio (1 for an edge no window sees).
 //!
 //! Written from the definition with ordinary collections: a map from a region pair to its
-//! counts, and per window a map from (segment, region) to pixels. The one limit the core
-//! has is kept: a window counts at most `MAX_LOCAL` regions, the first ones met in raster
-//! order.
+//! counts, and per window a map from (segment, region) to pixels. The core's sampling is
+//! kept (every `ROW_STEP`-th grid row, every `PIXEL_STEP`-th window row and column), and so
+//! is its one limit: a window counts at most `MAX_LOCAL` regions, the first ones met in
+//! raster order.
 
 use super::edges::leaf_grid;
 use crate::edges::model::EdgeForest;
 use std::collections::HashMap;
-use tod_core::affinity::MAX_LOCAL;
+use tod_core::affinity::{MAX_LOCAL, PIXEL_STEP, ROW_STEP};
 use tod_core::atomic_edges::AtomicEdge;
 use tod_core::edge_forest::pad::PAD;
 
@@ -35,13 +36,13 @@ pub fn pair_counts(
         .map(|(k, e)| ((e.a, e.b), k))
         .collect();
     let mut counts = vec![(0u64, 0u64); table.len()];
-    for r in 0..gh {
+    for r in (0..gh).step_by(ROW_STEP) {
         for c in 0..gw {
-            // The window's pixels inside the layer whose region is among the first MAX_LOCAL.
+            // The window's sampled pixels inside the layer whose region is among the first MAX_LOCAL.
             let mut regions: Vec<u16> = Vec::new();
             let mut pixels: Vec<(usize, u16)> = Vec::new();
-            for i in 0..g {
-                for j in 0..g {
+            for i in (0..g).step_by(PIXEL_STEP) {
+                for j in (0..g).step_by(PIXEL_STEP) {
                     let (y, x) = (
                         (2 * r + i) as isize - off as isize,
                         (2 * c + j) as isize - off as isize,
