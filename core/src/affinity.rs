@@ -16,7 +16,7 @@
 //! each window the pixels of every [`PIXEL_STEP`]-th row and column. A pixel is still seen by
 //! 16 windows of each of the 4 trees of its location parity, which is plenty for a ratio.
 //!
-//! The trees of a location are those of the edge map ([`crate::edge_forest::detect`]: the
+//! The trees of a location are those of the edge map ([`crate::edge_forest::detect::votes`]: the
 //! location's parity picks the half of the forest). A window's pixels outside the layer
 //! (the forest's padding) are not counted; a window holds at most [`MAX_LOCAL`] distinct
 //! superpixels, pixels of any further ones are not counted (a window is 16 x 16 pixels, and

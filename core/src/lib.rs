@@ -6,16 +6,22 @@
 //! every per-frame computation is integer or fixed point, so the results are identical bit for
 //! bit on every target.
 //!
-//! So far the crate holds the shared vocabulary the stages are written in:
+//! The vocabulary the stages are written in:
 //!
 //! - [`image`]: borrowed, strided image views ([`ImageView`], [`ImageViewMut`]) over any
 //!   pixel type, checked once at construction so that later indexing cannot go out of bounds;
 //! - [`rect`]: integer rectangles ([`Rect`]) with intersection, union and IoU in exact integer
 //!   arithmetic;
-//! - [`error`]: the small `Copy` error type ([`Error`]) that every fallible call returns.
+//! - [`error`]: the small `Copy` error type ([`Error`]) that every fallible call returns;
+//! - [`arena`]: typed buffers carved from the caller's bytes; [`bundle`]: the `.todm`
+//!   container the models are read from, zero-copy.
 //!
-//! The edge forest, layers, superpixels, occlusion edges, proposals and the regressor arrive
-//! stage by stage, each in a module named after the stage.
+//! The stages, each in a module named after it: [`channels`] and [`edge_forest`] (structured
+//! edges), [`config`] and [`layers`] (the pseudo-distance layers), [`fusion`],
+//! [`superpixels`], [`atomic_edges`], [`occlusion`], [`ucm`] and [`affinity`] (the
+//! ultrametric contour map), [`proposals`] (Edge Boxes and the size prior),
+//! [`proposal_features`], [`regressor`], [`prob_map`]; [`detector`] runs them over a frame in
+//! one scratch buffer.
 #![no_std]
 #![forbid(unsafe_code)]
 

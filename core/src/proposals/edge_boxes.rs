@@ -69,7 +69,7 @@
 //! The integral images hold `u32`: every sum is exact while the layer's grouped magnitude is
 //! below 2^32 Q0.16 units (65536 full-strength pixels; the shipped bundle's layers reach at
 //! most 3.9 · 10^8 on 140 synthetic frames). Past that, the magnitudes in the integral images
-//! drop their lowest bits ([`integral_shift`]), deterministically, so the sums stay in range.
+//! drop their lowest bits (`integral_shift`), deterministically, so the sums stay in range.
 
 use super::prior::SizePrior;
 use super::{Proposal, ProposalCount};
