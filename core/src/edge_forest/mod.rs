@@ -1,6 +1,6 @@
 //! The structured edge forest (spec §2.3-§2.4): features of a channel patch ([`features`]),
 //! the forest model parsed from a bundle's `EDGF` section ([`model`]), and edge detection
-//! ([`detect`], with [`pad`], [`orient`], [`nms`] and the bit-row pixel sets of [`rows`]).
+//! ([`detect`](mod@detect), with [`pad`], [`orient`], [`nms`] and the bit-row pixel sets of [`rows`]).
 
 pub mod detect;
 pub mod features;

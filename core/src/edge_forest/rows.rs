@@ -1,5 +1,5 @@
 //! Bit-row sets of window pixels, for the two-segment leaves of sharpening
-//! ([`super::detect`]) and for the check at parse ([`super::model`]).
+//! ([`super::detect`](mod@super::detect)) and for the check at parse ([`super::model`]).
 //!
 //! A set of pixels of the g x g output window (g ≤ [`MAX_OUT`]) is [`BitRows`]: bit j + 1 of
 //! entry i + 1 is pixel (i, j). Entries 0 and g + 1, bit 0 and bits above g are a border that
