@@ -984,17 +984,21 @@ fn ucm_map(
     let mut arena = Arena::new(tmp);
     let strength: &mut [u16] = arena.take(e)?;
     let levels: &mut [u16] = arena.take(e)?;
-    let rest = arena.rest();
-    match boundary {
-        Boundary::MeanFused(fused) => {
-            let scratch = Arena::new(&mut *rest).take::<u8>(ucm::scratch_len(regions, e))?;
-            ucm::mean_strength(fused, edge_id, scratch, strength)?;
+    // One scratch for the strengths and the merge (zeroed once, as the stages expect).
+    let merge = ucm::scratch_len(regions, e);
+    let need = match &boundary {
+        Boundary::MeanFused(_) => merge,
+        Boundary::Affinity { rgb, .. } => {
+            merge.max(affinity::scratch_len(rgb.width(), rgb.height(), e))
         }
+    };
+    let scratch: &mut [u8] = arena.take(need)?;
+    match boundary {
+        Boundary::MeanFused(fused) => ucm::mean_strength(fused, edge_id, scratch, strength)?,
         Boundary::Affinity { model, rgb, labels } => {
-            affinity::boundary_strength(model, rgb, labels, table, &mut *rest, strength)?;
+            affinity::boundary_strength(model, rgb, labels, table, &mut *scratch, strength)?
         }
     }
-    let scratch = Arena::new(rest).take::<u8>(ucm::scratch_len(regions, e))?;
     ucm::contours(regions, table, strength, scratch, levels)?;
     ucm::paint(edge_id, levels, out)
 }
