@@ -458,6 +458,6 @@ fn golden_check_names_the_first_stage_that_differs() {
     // --update says which stage it rewrote.
     let o = tod(&["golden", "--update", "--file", s(&file)]);
     ok(&o);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("1 of 46 vectors changed"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("1 of 47 vectors changed"));
     let _ = std::fs::remove_dir_all(&d);
 }

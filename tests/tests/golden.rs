@@ -50,5 +50,5 @@ fn a_changed_stage_is_named_first() {
         e.contains("first stage that differs: detect.superpixels.2"),
         "{e}"
     );
-    assert!(e.contains("2 of 46 vectors differ"), "{e}");
+    assert!(e.contains("2 of 47 vectors differ"), "{e}");
 }

@@ -1,6 +1,7 @@
 //! Golden vectors of the core: CRC-32 ([`tod_core::crc32`]) of every stage that
 //! [`tod_core::detector::detect`] shows its observer, on fixed inputs, plus the edge stage
-//! ([`tod_core::edge_forest::detect::detect`]) on a fixed small image. `tod golden` and
+//! ([`tod_core::edge_forest::detect::detect`]) and the superpixel affinities
+//! ([`tod_core::affinity`], the UCM's `1 − A_st`) on a fixed small image. `tod golden` and
 //! `tests/tests/golden.rs` compare them with the checked-in `tests/golden/detector.txt`;
 //! only `tod golden --update` rewrites that file.
 //!
@@ -16,6 +17,8 @@
 use crate::synth::{self, config::SynthConfig, FrameId, Split};
 use anyhow::{anyhow, bail, Context, Result};
 use std::fmt::Write as _;
+use tod_core::affinity;
+use tod_core::atomic_edges::AtomicEdge;
 use tod_core::detector::{self, DetectorConfig, Models, Output, Stage};
 use tod_core::edge_forest::detect::{detect as edge_detect, detect_scratch_len, EdgeConfig};
 use tod_core::prob_map::ScoredBox;
@@ -296,7 +299,34 @@ pub fn compute(bundle: &[u8]) -> Result<Vec<Vector>> {
         b.u16s(map.iter().copied());
         out.push(b.vector(name.into()));
     }
+    out.push(small_affinities(&models, sv)?);
     Ok(out)
+}
+
+/// The affinity stage on the small image: its three drawn regions (background, square,
+/// disc) as the labels, their two atomic edges, the strengths `1 − A_st`.
+fn small_affinities(models: &Models<'_>, sv: ImageView<'_, [u8; 3]>) -> Result<Vector> {
+    let (sw, sh) = (sv.width(), sv.height());
+    let labels: Vec<u16> = small_image()
+        .iter()
+        .map(|p| match p {
+            [230, 220, 200] => 1,
+            [20, 30, 45] => 2,
+            _ => 0,
+        })
+        .collect();
+    let table = [
+        AtomicEdge { a: 0, b: 1, len: 1 },
+        AtomicEdge { a: 0, b: 2, len: 1 },
+    ];
+    let mut s = vec![0u8; affinity::scratch_len(sw, sh, table.len())];
+    let mut strength = [0u16; 2];
+    let lv = ImageView::new(&labels, sw, sh).map_err(|e| anyhow!("small labels: {e}"))?;
+    affinity::boundary_strength(&models.edges, sv, lv, &table, &mut s, &mut strength)
+        .map_err(|e| anyhow!("affinities on the small image: {e}"))?;
+    let mut b = Bytes::default();
+    b.u16s(strength);
+    Ok(b.vector("affinity.small".into()))
 }
 
 /// The file text of `vectors`.
