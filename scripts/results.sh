@@ -9,7 +9,7 @@
 #              edges, no superpixels or occlusion classifier, same Edge Boxes and regressor),
 #              and the variants (farthest layer upscaled, release fusion, no UCM, nearest layer
 #              at half scale, and that with the per-layer size prior: the shipped
-#              models/tod-default.todm),
+#              models/tod-default.todm; and that with the UCM by affinity),
 #              all with the edge forest of $EDGES
 #   runs:      tod detect (fixed point) on the test split, Ours@4 also with --float, the
 #              real road frame, tod eval, tod results-table, tod bench
@@ -78,6 +78,7 @@ train ours4-release --layers 4 --fusion release --ucm
 train ours4-noucm --layers 4
 train ours4-half --layers 4 --shifts -1,0,0,0 --ucm
 train ours4-lp --layers 4 --shifts -1,0,0,0 --ucm --layer-prior
+train ours4-aff --layers 4 --shifts -1,0,0,0 --ucm --ucm-affinity --layer-prior
 for k in 1 2 3 4; do evaluate "ours$k" "ours$k"; done
 evaluate baseline baseline
 evaluate ours4-up ours4-up
@@ -85,6 +86,7 @@ evaluate ours4-release ours4-release
 evaluate ours4-noucm ours4-noucm
 evaluate ours4-half ours4-half
 evaluate ours4-lp ours4-lp
+evaluate ours4-aff ours4-aff
 evaluate ours4-float ours4 --float
 evaluate ours4-proposals ours4 --boxes proposals
 evaluate baseline-proposals baseline --boxes proposals
@@ -109,6 +111,7 @@ $tod results-table --run "Ours@4=$OUT/eval-ours4" \
   --run "Ours@4, U from the boundary's fused strength (no --ucm)=$OUT/eval-ours4-noucm" \
   --run "Ours@4, nearest layer at half scale (--shifts -1,0,0,0)=$OUT/eval-ours4-half" \
   --run "Ours@4, nearest layer at half scale, per-layer size prior (--shifts -1,0,0,0 --layer-prior)=$OUT/eval-ours4-lp" \
+  --run "the same, UCM by the forest's affinities (--ucm-affinity)=$OUT/eval-ours4-aff" \
   --out "$OUT/variant-tables.md" --force
 
 cp "$OUT/eval-ours4/roc.png" docs/results-roc-ours4.png
@@ -146,7 +149,7 @@ fi
   echo
   cat "$OUT/tables.md"
   echo
-  echo "## Variants of Ours@4: the farthest layer upscaled x2, the release's fusion, no UCM, R_1 at half scale (with and without the per-layer size prior)"
+  echo "## Variants of Ours@4: the farthest layer upscaled x2, the release's fusion, no UCM, R_1 at half scale (with and without the per-layer size prior, and that with the UCM by affinity)"
   echo
   cat "$OUT/variant-tables.md"
   echo
