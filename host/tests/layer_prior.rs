@@ -12,7 +12,6 @@ use tod_core::prob_map::ScoredBox;
 use tod_core::proposals::{SizeBand, SizePrior, PRIOR_TAG};
 use tod_core::{ImageView, ModelError, Rect};
 use tod_host::bundle::BundleWriter;
-use tod_host::synth::{self, config::SynthConfig, FrameId, Split};
 use tod_host::train::size_prior;
 
 const W: usize = 512;
@@ -73,17 +72,7 @@ fn bundle(limits: Option<&[SizeBand]>) -> Vec<u8> {
 /// Each layer's proposals on a synthetic test frame.
 fn layer_proposals(models: &Models<'_>) -> Vec<Vec<Rect>> {
     let cfg = DetectorConfig::default();
-    let f = synth::render_frame(
-        &SynthConfig::default(),
-        W as u32,
-        H as u32,
-        5,
-        FrameId {
-            split: Split::Test,
-            index: 1,
-        },
-    );
-    let rgb: Vec<[u8; 3]> = f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect();
+    let rgb = common::synth_test_frame(W as u32, H as u32, 5, 1);
     let mut scratch = vec![0u8; detector::scratch_len(models, &cfg)];
     let mut prob = vec![0u16; W * H];
     let mut boxes = vec![ScoredBox::default(); cfg.prob.max_kept];

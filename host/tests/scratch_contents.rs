@@ -3,13 +3,14 @@
 //! read, and this checks it. Every run fills the scratch differently (zeros, ones, a
 //! pseudo-random pattern) and must give the same bytes.
 
+mod common;
+
 use tod_core::bundle::Bundle;
 use tod_core::detector::{self, DetectorConfig, Models, Output, Report};
 use tod_core::edge_forest::detect::{detect, detect_scratch_len, EdgeConfig};
 use tod_core::edge_forest::model::EdgeForestModel;
 use tod_core::prob_map::ScoredBox;
 use tod_core::ImageView;
-use tod_host::synth::{self, config::SynthConfig, FrameId, Split};
 
 fn root() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -31,17 +32,7 @@ fn fill(buf: &mut [u8], k: u32) {
 }
 
 fn frame(w: u32, h: u32, index: u64) -> Vec<[u8; 3]> {
-    let f = synth::render_frame(
-        &SynthConfig::default(),
-        w,
-        h,
-        7,
-        FrameId {
-            split: Split::Test,
-            index,
-        },
-    );
-    f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect()
+    common::synth_test_frame(w, h, 7, index)
 }
 
 #[test]

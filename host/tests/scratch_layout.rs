@@ -13,7 +13,6 @@ use tod_core::prob_map::ScoredBox;
 use tod_core::proposals::PRIOR_TAG;
 use tod_core::{Error, ImageView, Rect};
 use tod_host::bundle::BundleWriter;
-use tod_host::synth::{self, config::SynthConfig, FrameId, Split};
 use tod_host::train::size_prior;
 
 const W: usize = 384;
@@ -111,17 +110,7 @@ fn run(
 
 #[test]
 fn every_layer_set_runs_in_exactly_its_scratch() {
-    let f = synth::render_frame(
-        &SynthConfig::default(),
-        W as u32,
-        H as u32,
-        9,
-        FrameId {
-            split: Split::Test,
-            index: 2,
-        },
-    );
-    let rgb: Vec<[u8; 3]> = f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect();
+    let rgb = common::synth_test_frame(W as u32, H as u32, 9, 2);
     let cases: [(&[i8], FusionMode, bool, bool); 9] = [
         (&[0, 0, 0], FusionMode::FarToNear, false, false),
         (&[-1, 0, 0], FusionMode::FarToNear, false, false),

@@ -15,7 +15,6 @@ use tod_core::ucm::{contours, mean_strength, paint, scratch_len};
 use tod_core::{Error, ImageView, Rect};
 use tod_host::bundle::BundleWriter;
 use tod_host::reference::ucm as reference;
-use tod_host::synth::{self, config::SynthConfig, FrameId, Split};
 use tod_host::train::occlusion as occ_train;
 use tod_host::train::size_prior;
 
@@ -265,21 +264,10 @@ fn core_matches_float_on_real_layers() {
     let bundle = partial_bundle(true, false, false);
     let models = Models::partial(&bundle).unwrap();
     let cfg = DetectorConfig::default();
-    let sc = SynthConfig::default();
     let (mut edges, mut within1, mut within16) = (0usize, 0usize, 0usize);
     let (mut max, mut sum) = (0.0f64, 0.0f64);
     for index in 0..3 {
-        let f = synth::render_frame(
-            &sc,
-            512,
-            256,
-            5,
-            FrameId {
-                split: Split::Test,
-                index,
-            },
-        );
-        let rgb: Vec<[u8; 3]> = f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect();
+        let rgb = test_frame(index);
         for (k, l) in layers_of(&models, &cfg, &rgb).iter().enumerate() {
             let e = l.table.len();
             assert!(e > 100, "frame {index} layer {k}: {e} atomic edges");
@@ -337,17 +325,17 @@ const MIN_WITHIN_16: f64 = 0.98;
 const MAX_MEAN_LSB: f64 = 8.0;
 
 fn test_frame(index: u64) -> Vec<[u8; 3]> {
-    let f = synth::render_frame(
-        &SynthConfig::default(),
-        512,
-        256,
-        5,
-        FrameId {
-            split: Split::Test,
-            index,
-        },
-    );
-    f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect()
+    common::synth_test_frame(512, 256, 5, index)
+}
+
+/// The layers of test frame `index` under two bundles, side by side.
+fn paired_layers(a: &Models<'_>, b: &Models<'_>, index: u64) -> Vec<(LayerData, LayerData)> {
+    let cfg = DetectorConfig::default();
+    let rgb = test_frame(index);
+    layers_of(a, &cfg, &rgb)
+        .into_iter()
+        .zip(layers_of(b, &cfg, &rgb))
+        .collect()
 }
 
 /// The layer's occlusion scores under `model`, and O: each atomic edge's score on its pixels.
@@ -396,23 +384,15 @@ fn blend(l: &LayerData, o: &[u16], u: &[u16]) -> Vec<u16> {
 /// The float reference's blend on the same inputs agrees to a small bound.
 #[test]
 fn detector_blends_the_ucm_behind_the_flag() {
-    let cfg = DetectorConfig::default();
-    let (with, without) = (
+    let bundles = [
         partial_bundle(true, true, false),
         partial_bundle(false, true, false),
-    );
-    let (mw, mo) = (
-        Models::partial(&with).unwrap(),
-        Models::partial(&without).unwrap(),
-    );
+    ];
+    let [mw, mo] = bundles.each_ref().map(|b| Models::partial(b).unwrap());
     let model = mw.occlusion.unwrap();
     let (mut worst, mut changed) = (0.0f64, 0usize);
     for index in 0..2 {
-        let rgb = test_frame(index);
-        for (l, b) in layers_of(&mw, &cfg, &rgb)
-            .iter()
-            .zip(layers_of(&mo, &cfg, &rgb))
-        {
+        for (l, b) in &paired_layers(&mw, &mo, index) {
             assert_eq!(l.fused, b.fused);
             assert_eq!(l.table, b.table);
             assert_eq!(l.features, b.features);
@@ -579,22 +559,14 @@ const MAX_AFFINITY_MEAN_LSB: f64 = 72.0;
 /// scores and the UCM of the core's `1 − A_st`, and it differs from the mean-strength UCM's.
 #[test]
 fn detector_merges_by_affinity_behind_the_flag() {
-    let cfg = DetectorConfig::default();
-    let (aff, mean) = (
+    let bundles = [
         partial_bundle(true, true, true),
         partial_bundle(true, true, false),
-    );
-    let (ma, mm) = (
-        Models::partial(&aff).unwrap(),
-        Models::partial(&mean).unwrap(),
-    );
+    ];
+    let [ma, mm] = bundles.each_ref().map(|b| Models::partial(b).unwrap());
     let model = ma.occlusion.unwrap();
     let mut changed = 0usize;
-    let rgb = test_frame(0);
-    for (l, b) in layers_of(&ma, &cfg, &rgb)
-        .iter()
-        .zip(layers_of(&mm, &cfg, &rgb))
-    {
+    for (l, b) in &paired_layers(&ma, &mm, 0) {
         assert_eq!(l.table, b.table);
         let (_, o) = painted_scores(&model, l);
         let u = ucm_pixels(l, &core_affinity(&ma, l));

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use tod_core::bundle::Bundle;
 use tod_core::config::PipelineConfig;
 use tod_core::proposals::SizeBand;
+use tod_host::synth::{self, config::SynthConfig, FrameId, Split};
 
 /// The workspace root.
 pub fn root() -> PathBuf {
@@ -42,4 +43,15 @@ pub fn open_band(w: usize, h: usize) -> SizeBand {
         area_lo: 1,
         area_hi: (w * h) as u32,
     }
+}
+
+/// Test frame `index` of `tod synth` seed `seed` (default scene config) at `w` x `h`, as RGB
+/// pixels.
+pub fn synth_test_frame(w: u32, h: u32, seed: u64, index: u64) -> Vec<[u8; 3]> {
+    let id = FrameId {
+        split: Split::Test,
+        index,
+    };
+    let f = synth::render_frame(&SynthConfig::default(), w, h, seed, id);
+    f.rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect()
 }
