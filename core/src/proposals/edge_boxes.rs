@@ -50,7 +50,11 @@
 //! 5. *Refine* every stored candidate by coordinate descent: each side moves by ± half the
 //!    position step, then a quarter, … down to one pixel, keeping any move that raises the score.
 //!    With `tight` (default) the refined box is then shrunk by one pixel on every side (the
-//!    inside of its ring, the tightest box around the edges it scores).
+//!    inside of its ring, the tightest box around the edges it scores). Neighbouring
+//!    candidates' descents try the same boxes, so the candidates are refined in order of
+//!    size and position, and a small direct-mapped memo keeps what was learnt of each box
+//!    tried: its exact score, or a value its score cannot exceed (a box's score is a function
+//!    of the box alone, so either answers a later try exactly).
 //! 6. *Prior and NMS.* Refined boxes are mapped to the frame; those with score ≤ `min_score`
 //!    or rejected by the prior are dropped; the rest are sorted (score descending, ties by
 //!    position) and greedily suppressed at IoU ≥ β (β ← β·η after each kept box while β > ½).
@@ -62,9 +66,10 @@
 //! Memory ([`scratch_len`]): per working pixel 4 u32 (labels; chain stack / pixel lists, then
 //! the row and column jump tables as u16; raw group masses, then the group-magnitude integral
 //! image; the pixel-magnitude integral image), 16 bytes, so **16 MB per Mpixel**, plus per
-//! group (`max_groups`, default 8192: 0.75 MB) 92 bytes, 8 bytes per affinity link
+//! group (`max_groups`, default 8192: 0.69 MB) 84 bytes, 8 bytes per affinity link
 //! (`max_affinities`, default 2^17: 1.0 MB), 24 bytes per candidate (the box, and its place
-//! in the area-sorted list the NMS searches) and 8 per perimeter length.
+//! in the area-sorted list the NMS searches), 8 per perimeter length and the refinement's
+//! memo (64 KiB).
 //!
 //! The integral images hold `u32`: every sum is exact while the layer's grouped magnitude is
 //! below 2^32 Q0.16 units (65536 full-strength pixels; the shipped bundle's layers reach at
@@ -213,18 +218,32 @@ struct Acc {
     ss: i64,
 }
 
-/// A group's state while one box is scored, in one place so that reaching it touches one
-/// cache line.
+/// A group as box scoring reads it, with its state while one box is scored: 32 bytes, so
+/// that reaching a group touches one cache line (it lives in the accumulators' memory, the
+/// same size, done with by then).
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
-struct Mark {
+struct Node {
+    /// Bounding box, inclusive.
+    x0: u16,
+    y0: u16,
+    x1: u16,
+    y1: u16,
+    /// Anchor pixel ([`Group::px`]).
+    px: u16,
+    py: u16,
+    /// ΣE, Q16.16 value (saturating).
+    m: u32,
+    /// The group's affinity links, `astart..aend`.
+    astart: u32,
+    aend: u32,
     /// The tick of the box that last reached the group (bits 0-30) and [`QUEUED`].
     stamp: u32,
     /// Its weight q for that box, Q0.16.
     q: u32,
 }
 
-/// The bit of [`Mark::stamp`] set while the group waits in the queue.
+/// The bit of [`Node::stamp`] set while the group waits in the queue.
 const QUEUED: u32 = 1 << 31;
 
 /// One affinity link: neighbour group and affinity (Q0.16).
@@ -233,6 +252,31 @@ const QUEUED: u32 = 1 << 31;
 struct Link {
     j: u32,
     a: u32,
+}
+
+/// One entry of the refinement's score memo: a box and what is known of its score.
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+struct Memo {
+    /// The box's `x0, y0, x1, y1` in 16 bits each ([`memo_key`]); 0 for an empty entry (no
+    /// scored box has `x1 = 0`).
+    key: u64,
+    /// The score, **Q16.16**, when `exact` is 1, else a value the score is known not to exceed.
+    val: u32,
+    exact: u32,
+}
+
+/// Entries of the refinement's score memo (a power of two; direct-mapped).
+const MEMO_LEN: usize = 1 << 12;
+
+/// The memo key of a box (sides are at most [`MAX_SIDE`] < 2^16).
+fn memo_key(b: &B) -> u64 {
+    (b.x0 as u64) | (b.y0 as u64) << 16 | (b.x1 as u64) << 32 | (b.y1 as u64) << 48
+}
+
+/// The memo slot of a key (multiplicative hashing).
+fn memo_slot(key: u64) -> usize {
+    (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - MEMO_LEN.trailing_zeros())) as usize
 }
 
 /// Groups the buffers are sized for.
@@ -259,11 +303,11 @@ pub fn scratch_len(config: &EdgeBoxConfig, width: usize, height: usize, capacity
         + bytes_for::<Group>(g)
         + bytes_for::<Acc>(g)
         + 2 * bytes_for::<u32>(g)
-        + bytes_for::<Mark>(g)
         + bytes_for::<Link>(config.max_affinities as usize)
         + bytes_for::<u64>(2 * (width + height) + 1)
         + bytes_for::<Proposal>(cand_cap(config, capacity))
         + bytes_for::<u32>(cand_cap(config, capacity))
+        + bytes_for::<Memo>(MEMO_LEN)
 }
 
 /// Smallest difference of two orientations mod π, π/65536 units.
@@ -377,7 +421,6 @@ struct Scorer<'s> {
     /// Per pixel, column-major (index `x·h + y`): the row of the first label-run start at or
     /// below it in its column (`u16::MAX` if none).
     nd: &'s [u16],
-    groups: &'s [Group],
     links: &'s [Link],
     gi: &'s [u32],
     pi: &'s [u32],
@@ -385,10 +428,13 @@ struct Scorer<'s> {
     shift: u32,
     den: &'s [u64],
     min_affinity: u32,
-    /// Per group: the box it was last reached for, whether it is queued, its weight.
-    marks: &'s mut [Mark],
+    /// Per group: what scoring reads, the box it was last reached for, whether it is queued,
+    /// its weight.
+    nodes: &'s mut [Node],
     queue: &'s mut [u32],
     tick: u32,
+    /// What the refinement learnt of the boxes it scored ([`Scorer::score_memo`]).
+    memo: &'s mut [Memo],
 }
 
 impl Scorer<'_> {
@@ -437,6 +483,40 @@ impl Scorer<'_> {
         self.score_from(b, ub, floor)
     }
 
+    /// [`Scorer::score_above`] through the memo: a box's score is a function of the box
+    /// alone, so a stored exact score answers for any floor, and a stored "at most `v`"
+    /// answers `None` for every floor of at least `v`; anything else is scored and stored.
+    fn score_memo(&mut self, b: &B, floor: u32) -> Option<u32> {
+        let key = memo_key(b);
+        let slot = memo_slot(key);
+        if let Some(m) = self.memo.get(slot).copied() {
+            if m.key == key {
+                if m.exact != 0 {
+                    return (m.val > floor).then_some(m.val);
+                }
+                if m.val <= floor {
+                    return None;
+                }
+            }
+        }
+        let r = self.score_above(b, floor);
+        if let Some(m) = self.memo.get_mut(slot) {
+            *m = match r {
+                Some(v) => Memo {
+                    key,
+                    val: v,
+                    exact: 1,
+                },
+                None => Memo {
+                    key,
+                    val: floor,
+                    exact: 0,
+                },
+            };
+        }
+        r
+    }
+
     /// The normaliser `p^κ · 2^16` of a box.
     fn den(&self, b: &B) -> u64 {
         let p = 2 * (b.x1 - b.x0 + b.y1 - b.y0);
@@ -446,56 +526,13 @@ impl Scorer<'_> {
     /// Starts a new box: a fresh stamp marks the groups it reaches.
     fn next_tick(&mut self) {
         if self.tick == QUEUED - 1 {
-            self.marks.fill(Mark::default());
+            for n in self.nodes.iter_mut() {
+                n.stamp = 0;
+                n.q = 0;
+            }
             self.tick = 0;
         }
         self.tick += 1;
-    }
-
-    /// Marks group `g` for this box with weight `q` and queues it. When `anchored` (the
-    /// group's anchor lies in the box), `sub` follows the weighted magnitude `⌊m·q/2^16⌋` as
-    /// the group's weight rises, so it always holds the sum over the groups reached so far.
-    fn reach(
-        &mut self,
-        g: usize,
-        q: u32,
-        anchored: bool,
-        head: usize,
-        len: &mut usize,
-        sub: &mut u64,
-    ) {
-        let cap = self.queue.len();
-        let tick = self.tick;
-        let Some(mark) = self.marks.get_mut(g) else {
-            return;
-        };
-        if mark.stamp & !QUEUED != tick {
-            *mark = Mark { stamp: tick, q: 0 };
-        }
-        let cur = mark.q;
-        if q <= cur {
-            return;
-        }
-        mark.q = q;
-        if mark.stamp & QUEUED == 0 && *len < cap {
-            mark.stamp |= QUEUED;
-            if let Some(s) = self.queue.get_mut((head + *len) % cap) {
-                *s = g as u32;
-            }
-            *len += 1;
-        }
-        if anchored {
-            let m = u64::from(self.groups.get(g).map_or(0, |gr| gr.m));
-            *sub += ((m * u64::from(q)) >> 16) - ((m * u64::from(cur)) >> 16);
-        }
-    }
-
-    /// True when the group's anchor lies in `b`.
-    fn anchored(&self, g: usize, b: &B) -> bool {
-        self.groups.get(g).is_some_and(|gr| {
-            let (px, py) = (usize::from(gr.px), usize::from(gr.py));
-            px >= b.x0 && px < b.x1 && py >= b.y0 && py < b.y1
-        })
     }
 
     /// Score of `b` given `ub`, its anchored group magnitude minus its inner-box pixel
@@ -517,33 +554,59 @@ impl Scorer<'_> {
         let lim = u64::try_from(need.div_ceil(1 << 16))
             .ok()
             .and_then(|q| ub.checked_sub(q))?;
-        let hopeless = |sub: u64| sub > lim;
         self.next_tick();
-        let (mut head, mut len, mut sub) = (0usize, 0usize, 0u64);
+        let tick = self.tick;
+        let nodes = &mut *self.nodes;
+        let queue = &mut *self.queue;
+        let cap = queue.len();
+        let (mut len, mut sub) = (0usize, 0u64);
         // Groups with a pixel on the outer ring of the box: the first pixel of each side, then
-        // the starts of label runs along it (jump tables).
+        // the starts of label runs along it (jump tables). Each gets weight 1 (only the ring
+        // reaches groups before the relaxation, so a group reached before has weight 1).
+        let mut ring = |g: usize, sub: &mut u64| {
+            let Some(n) = nodes.get_mut(g) else {
+                return;
+            };
+            if n.stamp & !QUEUED == tick {
+                return;
+            }
+            n.stamp = tick;
+            n.q = 65536;
+            if len < cap {
+                n.stamp |= QUEUED;
+                if let Some(s) = queue.get_mut(len) {
+                    *s = g as u32;
+                }
+                len += 1;
+            }
+            let (px, py) = (usize::from(n.px), usize::from(n.py));
+            if px >= b.x0 && px < b.x1 && py >= b.y0 && py < b.y1 {
+                *sub += u64::from(n.m);
+            }
+        };
         let (x0, y0, x1, y1) = (b.x0, b.y0, b.x1 - 1, b.y1 - 1);
-        let w = self.w;
+        let (w, h) = (self.w, self.h);
         for y in [y0, y1] {
             let row = y * w;
+            let (Some(lr), Some(nr)) = (self.lab.get(row..row + w), self.nr.get(row..row + w))
+            else {
+                break;
+            };
             let mut x = x0;
-            let g = self.lab.get(row + x).copied().unwrap_or(0) as usize;
+            let g = lr.get(x).copied().unwrap_or(0) as usize;
             if g != 0 {
-                let a = self.anchored(g, b);
-                self.reach(g, 65536, a, head, &mut len, &mut sub);
-                if hopeless(sub) {
+                ring(g, &mut sub);
+                if sub > lim {
                     return None;
                 }
             }
             while x < x1 {
-                x = usize::from(self.nr.get(row + x + 1).copied().unwrap_or(u16::MAX));
+                x = usize::from(nr.get(x + 1).copied().unwrap_or(u16::MAX));
                 if x > x1 {
                     break;
                 }
-                let g = self.lab.get(row + x).copied().unwrap_or(0) as usize;
-                let a = self.anchored(g, b);
-                self.reach(g, 65536, a, head, &mut len, &mut sub);
-                if hopeless(sub) {
+                ring(lr.get(x).copied().unwrap_or(0) as usize, &mut sub);
+                if sub > lim {
                     return None;
                 }
             }
@@ -553,24 +616,27 @@ impl Scorer<'_> {
         }
         if y1 > y0 + 1 {
             for x in [x0, x1] {
+                let Some(nd) = self.nd.get(x * h..x * h + h) else {
+                    break;
+                };
                 let mut y = y0 + 1;
                 let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
                 if g != 0 {
-                    let a = self.anchored(g, b);
-                    self.reach(g, 65536, a, head, &mut len, &mut sub);
-                    if hopeless(sub) {
+                    ring(g, &mut sub);
+                    if sub > lim {
                         return None;
                     }
                 }
                 while y + 1 < y1 {
-                    y = usize::from(self.nd.get(x * self.h + y + 1).copied().unwrap_or(u16::MAX));
+                    y = usize::from(nd.get(y + 1).copied().unwrap_or(u16::MAX));
                     if y >= y1 {
                         break;
                     }
-                    let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
-                    let a = self.anchored(g, b);
-                    self.reach(g, 65536, a, head, &mut len, &mut sub);
-                    if hopeless(sub) {
+                    ring(
+                        self.lab.get(y * w + x).copied().unwrap_or(0) as usize,
+                        &mut sub,
+                    );
+                    if sub > lim {
                         return None;
                     }
                 }
@@ -580,47 +646,62 @@ impl Scorer<'_> {
             }
         }
         // Max-product relaxation through groups strictly inside the ring (every reach above
-        // was followed by the hopeless test).
-        let cap = self.queue.len().max(1);
+        // was followed by the hopeless test). The queue is a ring buffer of `cap` entries at
+        // `head..head + len`; a group waits in it at most once.
+        let links = self.links;
+        let min_affinity = self.min_affinity;
+        let mut head = 0usize;
         while len > 0 {
-            let i = self.queue.get(head).copied().unwrap_or(0) as usize;
-            head = (head + 1) % cap;
+            let i = queue.get(head).copied().unwrap_or(0) as usize;
+            head = if head + 1 >= cap { 0 } else { head + 1 };
             len -= 1;
-            let qi = match self.marks.get_mut(i) {
-                Some(mark) => {
-                    mark.stamp &= !QUEUED;
-                    mark.q
-                }
-                None => 0,
-            };
-            let Some(gi) = self.groups.get(i) else {
+            let Some(ni) = nodes.get_mut(i) else {
                 continue;
             };
-            let (s, c) = (gi.astart as usize, gi.acount as usize);
-            for k in s..s + c {
-                let Some(l) = self.links.get(k).copied() else {
-                    break;
-                };
+            ni.stamp &= !QUEUED;
+            let qi = u64::from(ni.q);
+            let end = (ni.aend as usize).min(links.len());
+            let start = (ni.astart as usize).min(end);
+            for l in &links[start..end] {
                 // The weight test first: it needs no read of the neighbour.
-                let nq = ((u64::from(qi) * u64::from(l.a)) >> 16) as u32;
-                if nq < self.min_affinity {
+                let nq = ((qi * u64::from(l.a)) >> 16) as u32;
+                if nq < min_affinity {
                     continue;
                 }
                 let j = l.j as usize;
-                let Some(gj) = self.groups.get(j) else {
+                let Some(nj) = nodes.get_mut(j) else {
                     continue;
                 };
-                let inside = usize::from(gj.x0) > x0
-                    && usize::from(gj.x1) < x1
-                    && usize::from(gj.y0) > y0
-                    && usize::from(gj.y1) < y1;
+                let inside = usize::from(nj.x0) > x0
+                    && usize::from(nj.x1) < x1
+                    && usize::from(nj.y0) > y0
+                    && usize::from(nj.y1) < y1;
                 if !inside {
                     continue;
                 }
+                if nj.stamp & !QUEUED != tick {
+                    nj.stamp = tick;
+                    nj.q = 0;
+                }
+                let cur = nj.q;
+                if nq <= cur {
+                    continue;
+                }
+                nj.q = nq;
+                if nj.stamp & QUEUED == 0 && len < cap {
+                    nj.stamp |= QUEUED;
+                    let t = head + len;
+                    let t = if t >= cap { t - cap } else { t };
+                    if let Some(s) = queue.get_mut(t) {
+                        *s = j as u32;
+                    }
+                    len += 1;
+                }
                 // A group strictly inside the ring has its anchor in the box.
-                self.reach(j, nq, true, head, &mut len, &mut sub);
+                let m = u64::from(nj.m);
+                sub += ((m * u64::from(nq)) >> 16) - ((m * u64::from(cur)) >> 16);
             }
-            if hopeless(sub) {
+            if sub > lim {
                 return None;
             }
         }
@@ -656,7 +737,7 @@ impl Scorer<'_> {
                     if t.x1 > self.w || t.y1 > self.h || t.x1 < t.x0 + 2 || t.y1 < t.y0 + 2 {
                         continue;
                     }
-                    if let Some(s) = self.score_above(&t, score) {
+                    if let Some(s) = self.score_memo(&t, score) {
                         if s > score {
                             score = s;
                             b = t;
@@ -1113,26 +1194,43 @@ fn propose_shifted(
         };
     }
 
-    let marks: &mut [Mark] = arena.take(gcap + 1)?;
+    // Scoring's view of the groups, in the accumulators' memory (done with; the same size).
+    let nodes: &mut [Node] = bytemuck::cast_slice_mut(acc);
+    for (n, g) in nodes.iter_mut().zip(groups.iter()) {
+        *n = Node {
+            x0: g.x0,
+            y0: g.y0,
+            x1: g.x1,
+            y1: g.y1,
+            px: g.px,
+            py: g.py,
+            m: g.m,
+            astart: g.astart,
+            aend: g.astart + g.acount,
+            stamp: 0,
+            q: 0,
+        };
+    }
     let queue: &mut [u32] = arena.take(gcap + 1)?;
     let cands: &mut [Proposal] = arena.take(cand_cap(config, out.len()))?;
     let by_area: &mut [u32] = arena.take(cand_cap(config, out.len()))?;
+    let memo: &mut [Memo] = arena.take(MEMO_LEN)?;
     let mut sc = Scorer {
         w,
         h,
         lab,
         nr,
         nd,
-        groups,
         links,
         gi: gi_img,
         pi: pi_img,
         shift,
         den,
         min_affinity: u32::from(config.min_affinity),
-        marks,
+        nodes,
         queue,
         tick: 0,
+        memo,
     };
 
     // 3.-4. Windows.
@@ -1301,6 +1399,9 @@ fn propose_shifted(
 
     // 5.-6. Refine, map to the frame, filter by the prior.
     let mut kept = 0usize;
+    // Same-size neighbours one after the other: their descents share boxes the memo holds.
+    // The order of refinement is free: the kept boxes are sorted below by every field.
+    cands[..nc].sort_unstable_by_key(|c| (c.h, c.w, c.y, c.x));
     for k in 0..nc {
         let c = cands[k];
         let b = B::from_proposal(&c);
