@@ -224,11 +224,9 @@ struct Acc {
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 struct Node {
-    /// Bounding box, inclusive.
-    x0: u16,
-    y0: u16,
-    x1: u16,
-    y1: u16,
+    /// Bounding box, inclusive, as lanes `(x0, y0, LANE_MAX − x1, LANE_MAX − y1)` for
+    /// [`lanes_ge`].
+    bb: u64,
     /// Anchor pixel ([`Group::px`]).
     px: u16,
     py: u16,
@@ -241,6 +239,25 @@ struct Node {
     stamp: u32,
     /// Its weight q for that box, Q0.16.
     q: u32,
+}
+
+/// Largest coordinate (sides are at most [`MAX_SIDE`]): 16-bit lanes of coordinates and their
+/// complements to it stay below 2^15.
+const LANE_MAX: u64 = MAX_SIDE as u64 - 1;
+
+/// The top bit of each 16-bit lane.
+const LANE_TOP: u64 = 0x8000_8000_8000_8000;
+
+/// Four values below 2^15 as 16-bit lanes, `a` lowest.
+fn lanes(a: u64, b: u64, c: u64, d: u64) -> u64 {
+    a | b << 16 | c << 32 | d << 48
+}
+
+/// True when every lane of `a` is at least that of `b` (lanes below 2^15): lane by lane,
+/// `a + 2^15 − b` lies in `1..2^16` (no borrow crosses lanes) and has its top bit set exactly
+/// when `a ≥ b`.
+fn lanes_ge(a: u64, b: u64) -> bool {
+    ((a | LANE_TOP) - b) & LANE_TOP == LANE_TOP
 }
 
 /// The bit of [`Node::stamp`] set while the group waits in the queue.
@@ -650,6 +667,14 @@ impl Scorer<'_> {
         // `head..head + len`; a group waits in it at most once.
         let links = self.links;
         let min_affinity = self.min_affinity;
+        // A group lies strictly inside the ring when x0 ≥ ring x0 + 1, y0 ≥ ring y0 + 1,
+        // x1 ≤ ring x1 − 1 and y1 ≤ ring y1 − 1 (the ring's sides are below MAX_SIDE).
+        let inner = lanes(
+            x0 as u64 + 1,
+            y0 as u64 + 1,
+            LANE_MAX - x1 as u64 + 1,
+            LANE_MAX - y1 as u64 + 1,
+        );
         let mut head = 0usize;
         while len > 0 {
             let i = queue.get(head).copied().unwrap_or(0) as usize;
@@ -672,11 +697,7 @@ impl Scorer<'_> {
                 let Some(nj) = nodes.get_mut(j) else {
                     continue;
                 };
-                let inside = usize::from(nj.x0) > x0
-                    && usize::from(nj.x1) < x1
-                    && usize::from(nj.y0) > y0
-                    && usize::from(nj.y1) < y1;
-                if !inside {
+                if !lanes_ge(nj.bb, inner) {
                     continue;
                 }
                 if nj.stamp & !QUEUED != tick {
@@ -1198,10 +1219,14 @@ fn propose_shifted(
     let nodes: &mut [Node] = bytemuck::cast_slice_mut(acc);
     for (n, g) in nodes.iter_mut().zip(groups.iter()) {
         *n = Node {
-            x0: g.x0,
-            y0: g.y0,
-            x1: g.x1,
-            y1: g.y1,
+            // Unused entries (bounding box still empty) are clamped into range; no box
+            // reaches them.
+            bb: lanes(
+                u64::from(g.x0).min(LANE_MAX),
+                u64::from(g.y0).min(LANE_MAX),
+                LANE_MAX - u64::from(g.x1).min(LANE_MAX),
+                LANE_MAX - u64::from(g.y1).min(LANE_MAX),
+            ),
             px: g.px,
             py: g.py,
             m: g.m,
