@@ -2005,6 +2005,59 @@ mod tests {
         }
     }
 
+    /// The lane-wise strictly-inside test against four plain comparisons: every pair of the
+    /// four sides takes a spread of coordinates (the ends of the lane range included), for
+    /// the group and the ring, the other two sides a passing pair.
+    #[test]
+    fn lane_test_is_the_plain_inside_test() {
+        let vals = [0u64, 1, 2, 3, 7, 100, 8191, 8192, 16381, 16382, LANE_MAX];
+        for i in 0..4 {
+            for j in i + 1..4 {
+                let quads = vals.iter().flat_map(|&a| vals.iter().map(move |&b| (a, b)));
+                let quads: Vec<(u64, u64)> = quads.collect();
+                for &(g0, g1) in &quads {
+                    for &(r0, r1) in &quads {
+                        // Sides x0, y0, x1, y1 of the group and of the ring (both inclusive).
+                        let mut g = [40, 40, 50, 50];
+                        let mut r = [30, 30, 60, 60];
+                        (g[i], g[j], r[i], r[j]) = (g0, g1, r0, r1);
+                        let plain = g[0] > r[0] && g[1] > r[1] && g[2] < r[2] && g[3] < r[3];
+                        let bb = lanes(g[0], g[1], LANE_MAX - g[2], LANE_MAX - g[3]);
+                        let need =
+                            lanes(r[0] + 1, r[1] + 1, LANE_MAX - r[2] + 1, LANE_MAX - r[3] + 1);
+                        assert_eq!(lanes_ge(bb, need), plain, "{g:?} in {r:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// Memo keys tell every in-range box apart, and no such box has the empty key.
+    #[test]
+    fn memo_keys_are_distinct() {
+        let sides = [0usize, 1, 2, 255, 256, 4097, MAX_SIDE];
+        let mut keys = Vec::new();
+        for &x0 in &sides {
+            for &y0 in &sides {
+                for &x1 in &sides {
+                    for &y1 in &sides {
+                        if x1 < x0 + 2 || y1 < y0 + 2 {
+                            continue;
+                        }
+                        let k = memo_key(&B { x0, y0, x1, y1 });
+                        assert_ne!(k, 0);
+                        assert!(memo_slot(k) < MEMO_LEN);
+                        keys.push(k);
+                    }
+                }
+            }
+        }
+        let n = keys.len();
+        keys.sort_unstable();
+        keys.dedup();
+        assert_eq!(keys.len(), n);
+    }
+
     #[test]
     fn isqrt128_is_exact() {
         for n in [
