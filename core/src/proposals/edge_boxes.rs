@@ -241,6 +241,12 @@ struct Node {
     q: u32,
 }
 
+// The nodes reuse the accumulators' memory: the two must agree in size and alignment.
+const _: () = assert!(
+    core::mem::size_of::<Node>() == core::mem::size_of::<Acc>()
+        && core::mem::align_of::<Node>() == core::mem::align_of::<Acc>()
+);
+
 /// Largest coordinate (sides are at most [`MAX_SIDE`]): 16-bit lanes of coordinates and their
 /// complements to it stay below 2^15.
 const LANE_MAX: u64 = MAX_SIDE as u64 - 1;
