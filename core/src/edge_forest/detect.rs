@@ -1523,6 +1523,16 @@ pub(crate) mod tests {
                 }
                 let one = model.walk_lanes([trees[0]], |_, f| hash(0, f, k));
                 assert_eq!(one[0], got[0]);
+                // One tree in every lane, the lanes' values equal but at one feature in
+                // `every` (never, for the last case): the walks go together, then part at
+                // varied depths.
+                let every = [2, 3, 5, 9, 17, usize::MAX][k as usize % 6];
+                let shared =
+                    |lane: usize, f: usize| hash(if f % every == 0 { lane } else { 0 }, f, k);
+                let together = model.walk_lanes([trees[1]; 4], shared);
+                for (lane, &leaf) in together.iter().enumerate() {
+                    assert_eq!(leaf, model.walk(trees[1], |f| shared(lane, f)), "case {k}");
+                }
             }
             assert!(depths.len() >= 4, "walks of varied depth: {depths:?}");
             assert!(reached.len() >= 10, "{} distinct leaves", reached.len());

@@ -344,8 +344,10 @@ impl<'a> EdgeForestModel<'a> {
     /// Walks `L` trees at once, a node of each per step, and returns the leaf index each
     /// reaches: the same leaves as [`Self::walk`] of each tree (for trees `t < T`). The walks
     /// are independent chains of loads (node record, feature, next record), so interleaving
-    /// them lets the memory latencies overlap. A walk that has reached its leaf stays there
-    /// (its record is read again, and `value` is called with the leaf index, whose result is
+    /// them lets the memory latencies overlap. While every walk is at the same node (the
+    /// same tree at neighbouring locations shares the first splits of its paths), that
+    /// node's record is read once for all. A walk that has reached its leaf stays there (its
+    /// record is read again, and `value` is called with the leaf index, whose result is
     /// ignored) until every walk has; `value(lane, id)` must accept any `id`.
     #[inline]
     pub fn walk_lanes<const L: usize>(
@@ -357,21 +359,48 @@ impl<'a> EdgeForestModel<'a> {
         let nodes: &[[u8; NODE_LEN]] =
             bytemuck::try_cast_slice(self.bytes(self.nodes_at, NODE_LEN * self.nodes))
                 .unwrap_or(&[]);
+        let decode = |k: usize| match nodes.get(k) {
+            Some(rec) => (
+                u32::from_le_bytes([rec[0], rec[1], rec[2], rec[3]]),
+                i32::from_le_bytes([rec[4], rec[5], rec[6], rec[7]]),
+                u32::from_le_bytes([rec[8], rec[9], rec[10], rec[11]]),
+            ),
+            None => (0, 0, 0),
+        };
         let mut k = trees.map(|t| self.tree_start(t));
+        // Together while every walk takes the same branch: one record per step. Every child
+        // index is greater than its node, so this ends within `nodes` steps.
+        if let Some(&start) = k.first() {
+            if k.iter().all(|&x| x == start) {
+                let mut at = start;
+                for _ in 0..=self.nodes {
+                    let (a, threshold, child) = decode(at);
+                    if child == 0 {
+                        return [a as usize; L];
+                    }
+                    let mut right = [false; L];
+                    for (lane, r) in right.iter_mut().enumerate() {
+                        *r = value(lane, a as usize) >= threshold;
+                    }
+                    let next = child as usize;
+                    if right.iter().all(|&r| r) {
+                        at = next + 1;
+                    } else if right.iter().all(|&r| !r) {
+                        at = next;
+                    } else {
+                        k = right.map(|r| next + usize::from(r));
+                        break;
+                    }
+                }
+            }
+        }
         let mut leaf = [0usize; L];
         // Every child index is greater than its node, so each walk reaches its leaf within
         // `nodes` steps.
         for _ in 0..=self.nodes {
             let mut active = false;
             for lane in 0..L {
-                let (a, threshold, child) = match nodes.get(k[lane]) {
-                    Some(rec) => (
-                        u32::from_le_bytes([rec[0], rec[1], rec[2], rec[3]]),
-                        i32::from_le_bytes([rec[4], rec[5], rec[6], rec[7]]),
-                        u32::from_le_bytes([rec[8], rec[9], rec[10], rec[11]]),
-                    ),
-                    None => (0, 0, 0),
-                };
+                let (a, threshold, child) = decode(k[lane]);
                 let left = value(lane, a as usize) < threshold;
                 let split = child != 0;
                 let next = child as usize + usize::from(!left);
