@@ -180,7 +180,15 @@ impl Region {
             self.size_cost = 0;
             return;
         }
-        let mean = |s: u64| ((s + n / 2) / n) as i32;
+        // The same quotient in u32 when both operands fit (the usual case), u64 otherwise.
+        let mean = |s: u64| {
+            let v = s + n / 2;
+            if (v | n) <= u64::from(u32::MAX) {
+                (v as u32 / n as u32) as i32
+            } else {
+                (v / n) as i32
+            }
+        };
         self.mx = mean(self.sx * 16);
         self.my = mean(self.sy * 16);
         self.mc = self.sc.map(mean);
@@ -453,17 +461,184 @@ fn set_mark(marks: &mut [u64], words: usize, x: usize, y: usize, on: bool) {
     }
 }
 
-/// The first marked column at or right of `x` in row `y`, if any.
-fn next_mark(marks: &[u64], words: usize, x: usize, y: usize) -> Option<usize> {
-    let row = marks.get(y * words..(y + 1) * words)?;
-    let mut k = x / 64;
-    let mut m = row.get(k)? & (u64::MAX << (x % 64));
-    loop {
-        if m != 0 {
-            return Some(k * 64 + m.trailing_zeros() as usize);
+/// Boundary marks of every pixel of a `w` x `h` label map (`words` per row), row by row: a
+/// pixel is marked when an in-image 4-neighbour has another label ([`on_boundary`]).
+fn mark_all(lab: &[u16], w: usize, h: usize, words: usize, marks: &mut [u64]) {
+    if w == 0 {
+        return;
+    }
+    for (y, mrow) in marks.chunks_exact_mut(words).take(h).enumerate() {
+        let Some(row) = lab.get(y * w..(y + 1) * w) else {
+            return;
+        };
+        // A missing row above or below stands in as the row itself, which never differs.
+        let up = y
+            .checked_sub(1)
+            .and_then(|u| lab.get(u * w..(u + 1) * w))
+            .unwrap_or(row);
+        let dn = lab.get((y + 1) * w..(y + 2) * w).unwrap_or(row);
+        let mut bits = 0u64;
+        for (x, ((&s, &u), &d)) in row.iter().zip(up).zip(dn).enumerate() {
+            let left = x
+                .checked_sub(1)
+                .and_then(|l| row.get(l))
+                .is_some_and(|&v| v != s);
+            let right = row.get(x + 1).is_some_and(|&v| v != s);
+            let on = left | right | (u != s) | (d != s);
+            bits |= u64::from(on) << (x % 64);
+            if x % 64 == 63 || x + 1 == w {
+                if let Some(m) = mrow.get_mut(x / 64) {
+                    *m = bits;
+                }
+                bits = 0;
+            }
         }
-        k += 1;
-        m = *row.get(k)?;
+    }
+}
+
+/// The rows of one sweep row `y`: colours, edges of the row and of the rows above and below
+/// (empty outside the image).
+struct Rows<'a, C> {
+    y: usize,
+    colour: &'a [C],
+    edge: &'a [u16],
+    edge_up: &'a [u16],
+    edge_down: &'a [u16],
+}
+
+/// The state one sweep works on: region table, labels and boundary marks of a `w` x `h`
+/// level.
+struct Sweep<'a> {
+    regions: &'a mut [Region],
+    lab: &'a mut [u16],
+    marks: &'a mut [u64],
+    w: usize,
+    h: usize,
+    words: usize,
+    weights: &'a Weights,
+}
+
+impl Sweep<'_> {
+    /// Evaluates pixel (x, `rows.y`) and moves it to the cheapest candidate label; true on a
+    /// move.
+    #[inline(always)]
+    fn visit<C: Colour>(&mut self, rows: &Rows<'_, C>, x: usize) -> bool {
+        let (w, h, y) = (self.w, self.h, rows.y);
+        let i = y * w + x;
+        let Some(&s) = self.lab.get(i) else {
+            return false;
+        };
+        // Neighbours up, left, right, down: whether they exist, their labels (this pixel's
+        // own outside the image) and edge values (u16::MAX outside the image, which leaves
+        // every minimum below unchanged).
+        let nv = [y > 0, x > 0, x + 1 < w, y + 1 < h];
+        let at = |ok: bool, j: usize| if ok { self.lab.get(j).copied() } else { None };
+        let nl = [
+            at(nv[0], i.wrapping_sub(w)).unwrap_or(s),
+            at(nv[1], i.wrapping_sub(1)).unwrap_or(s),
+            at(nv[2], i + 1).unwrap_or(s),
+            at(nv[3], i + w).unwrap_or(s),
+        ];
+        // A marked pixel has a neighbour of another label; this is the same condition, kept
+        // as a guard (element by element: comparing the array as a whole reads the four
+        // labels back as one word right after storing them one by one, which stalls).
+        if nl[0] == s && nl[1] == s && nl[2] == s && nl[3] == s {
+            return false;
+        }
+        let ne = [
+            rows.edge_up.get(x).copied().unwrap_or(u16::MAX),
+            if nv[1] {
+                rows.edge.get(x - 1).copied().unwrap_or(u16::MAX)
+            } else {
+                u16::MAX
+            },
+            rows.edge.get(x + 1).copied().unwrap_or(u16::MAX),
+            rows.edge_down.get(x).copied().unwrap_or(u16::MAX),
+        ];
+        let Some(c) = rows.colour.get(x).map(|&c| c.q4()) else {
+            return false;
+        };
+        let (px, py) = ((x as i32) << 4, (y as i32) << 4);
+        let (regions, weights) = (&*self.regions, self.weights);
+        let cost = |t: u16| -> i64 {
+            let Some(r) = regions.get(usize::from(t)) else {
+                return i64::MAX;
+            };
+            // e_t: the smallest edge value over the neighbours not labelled t.
+            let mut e = u16::MAX;
+            for k in 0..4 {
+                let v = if nl[k] != t { ne[k] } else { u16::MAX };
+                e = e.min(v);
+            }
+            let (dx, dy) = (i64::from(r.mx - px), i64::from(r.my - py));
+            // Means and colours are at most 4080, so the three squares sum below 2^26.
+            let dc: i32 = (0..3)
+                .map(|k| {
+                    let d = r.mc[k] - c[k];
+                    d * d
+                })
+                .sum();
+            weights.xy * (dx * dx + dy * dy) + weights.c * i64::from(dc) - weights.e * i64::from(e)
+                + r.size_cost
+        };
+        // Candidates in the order own, up, left, right, down, each distinct label once (a
+        // missing neighbour carries the own label, so it is never a candidate).
+        let [t0, t1, t2, t3] = nl;
+        let mut best = s;
+        let mut best_cost = cost(s);
+        let mut consider = |t: u16| {
+            let ct = cost(t);
+            if ct < best_cost {
+                best = t;
+                best_cost = ct;
+            }
+        };
+        if t0 != s {
+            consider(t0);
+        }
+        if t1 != s && t1 != t0 {
+            consider(t1);
+        }
+        if t2 != s && t2 != t0 && t2 != t1 {
+            consider(t2);
+        }
+        if t3 != s && t3 != t0 && t3 != t1 && t3 != t2 {
+            consider(t3);
+        }
+        if best == s {
+            return false;
+        }
+        if let Some(r) = self.regions.get_mut(usize::from(s)) {
+            r.add(x, y, c, false);
+            r.refresh(weights);
+        }
+        if let Some(r) = self.regions.get_mut(usize::from(best)) {
+            r.add(x, y, c, true);
+            r.refresh(weights);
+        }
+        if let Some(l) = self.lab.get_mut(i) {
+            *l = best;
+        }
+        // The move changes the marks of this pixel and its 4-neighbours only: the pixel is
+        // marked when a neighbour is not labelled `best`, a neighbour of another label than
+        // `best` now differs from it, and a neighbour labelled `best` depends on its own
+        // other neighbours.
+        let own = (0..4).any(|k| nv[k] && nl[k] != best);
+        set_mark(self.marks, self.words, x, y, own);
+        let near = [
+            (x, y.wrapping_sub(1)),
+            (x.wrapping_sub(1), y),
+            (x + 1, y),
+            (x, y + 1),
+        ];
+        for k in 0..4 {
+            if nv[k] {
+                let (qx, qy) = near[k];
+                let on = nl[k] != best || on_boundary(self.lab, w, h, qx, qy);
+                set_mark(self.marks, self.words, qx, qy, on);
+            }
+        }
+        true
     }
 }
 
@@ -489,119 +664,67 @@ fn sweeps<C: Colour, const MARKED: bool>(
             needed: mark_words(w, h),
             got,
         })?;
-    marks.fill(0);
-    for y in 0..h {
-        for x in 0..w {
-            if on_boundary(lab, w, h, x, y) {
-                set_mark(marks, words, x, y, true);
-            }
-        }
-    }
+    let got = lab.len();
+    let lab = lab
+        .get_mut(..w * h)
+        .ok_or(Error::BufferTooSmall { needed: w * h, got })?;
+    mark_all(lab, w, h, words, marks);
+    let mut sweep = Sweep {
+        regions,
+        lab,
+        marks,
+        w,
+        h,
+        words,
+        weights,
+    };
     let mut moved = 0;
     for _ in 0..max {
         moved = 0;
         for y in 0..h {
-            let (Some(crow), Some(erow)) = (rgb.row(y), edges.row(y)) else {
+            let (Some(colour), Some(edge)) = (rgb.row(y), edges.row(y)) else {
                 return Err(Error::EmptyImage);
             };
-            let eup = if y > 0 { edges.row(y - 1) } else { None };
-            let edn = edges.row(y + 1);
-            let mut from = 0;
-            loop {
-                let next = if MARKED {
-                    next_mark(marks, words, from, y)
-                } else {
-                    Some(from).filter(|&x| x < w)
-                };
-                let Some(x) = next else {
-                    break;
-                };
-                from = x + 1;
-                let i = y * w + x;
-                let s = lab[i];
-                // Neighbours up, left, right, down: label (this pixel's own outside the
-                // image), edge value and whether it exists. A marked pixel has a neighbour of
-                // another label; the test below is the same condition, kept as a guard.
-                let nv = [eup.is_some(), x > 0, x + 1 < w, edn.is_some()];
-                let nl = [
-                    if nv[0] { lab[i - w] } else { s },
-                    if nv[1] { lab[i - 1] } else { s },
-                    if nv[2] { lab[i + 1] } else { s },
-                    if nv[3] { lab[i + w] } else { s },
-                ];
-                // Element by element: comparing the array as a whole reads the four labels
-                // back as one word right after storing them one by one, which stalls.
-                if nl[0] == s && nl[1] == s && nl[2] == s && nl[3] == s {
-                    continue;
-                }
-                let ne = [
-                    eup.map_or(0, |r| r[x]),
-                    if nv[1] { erow[x - 1] } else { 0 },
-                    if nv[2] { erow[x + 1] } else { 0 },
-                    edn.map_or(0, |r| r[x]),
-                ];
-                let c = crow[x].q4();
-                let (px, py) = ((x as i32) << 4, (y as i32) << 4);
-                let cost = |t: u16| -> i64 {
-                    let Some(r) = regions.get(usize::from(t)) else {
-                        return i64::MAX;
-                    };
-                    let mut e = u16::MAX;
-                    for k in 0..4 {
-                        if nv[k] && nl[k] != t {
-                            e = e.min(ne[k]);
+            let rows = Rows {
+                y,
+                colour,
+                edge,
+                edge_up: y.checked_sub(1).and_then(|u| edges.row(u)).unwrap_or(&[]),
+                edge_down: edges.row(y + 1).unwrap_or(&[]),
+            };
+            if MARKED {
+                // The marked columns left to right; the word is read again after a move,
+                // which re-marks this pixel's right neighbour.
+                let base = y * words;
+                let mut k = 0;
+                let mut m = sweep.marks.get(base).copied().unwrap_or(0);
+                loop {
+                    while m == 0 {
+                        k += 1;
+                        if k >= words {
+                            break;
                         }
+                        m = sweep.marks.get(base + k).copied().unwrap_or(0);
                     }
-                    let (dx, dy) = (i64::from(r.mx - px), i64::from(r.my - py));
-                    let dc: i64 = (0..3)
-                        .map(|k| {
-                            let d = i64::from(r.mc[k] - c[k]);
-                            d * d
-                        })
-                        .sum();
-                    weights.xy * (dx * dx + dy * dy) + weights.c * dc - weights.e * i64::from(e)
-                        + r.size_cost
-                };
-                let mut best = s;
-                let mut best_cost = cost(s);
-                for k in 0..4 {
-                    let t = nl[k];
-                    if !nv[k] || t == s || nl[..k].contains(&t) {
-                        continue;
+                    if m == 0 {
+                        break;
                     }
-                    let ct = cost(t);
-                    if ct < best_cost {
-                        best = t;
-                        best_cost = ct;
+                    let b = m.trailing_zeros() as usize;
+                    let x = k * 64 + b;
+                    if x >= w {
+                        break;
+                    }
+                    if sweep.visit(&rows, x) {
+                        moved += 1;
+                        m = sweep.marks.get(base + k).copied().unwrap_or(0) & (u64::MAX << b << 1);
+                    } else {
+                        m &= m - 1;
                     }
                 }
-                if best != s {
-                    if let Some(r) = regions.get_mut(usize::from(s)) {
-                        r.add(x, y, c, false);
-                        r.refresh(weights);
-                    }
-                    if let Some(r) = regions.get_mut(usize::from(best)) {
-                        r.add(x, y, c, true);
-                        r.refresh(weights);
-                    }
-                    lab[i] = best;
-                    moved += 1;
-                    // The move can change the marks of this pixel and its 4-neighbours.
-                    let mut remark = |x: usize, y: usize| {
-                        set_mark(marks, words, x, y, on_boundary(lab, w, h, x, y));
-                    };
-                    remark(x, y);
-                    if y > 0 {
-                        remark(x, y - 1);
-                    }
-                    if x > 0 {
-                        remark(x - 1, y);
-                    }
-                    if x + 1 < w {
-                        remark(x + 1, y);
-                    }
-                    if y + 1 < h {
-                        remark(x, y + 1);
+            } else {
+                for x in 0..w {
+                    if sweep.visit(&rows, x) {
+                        moved += 1;
                     }
                 }
             }
