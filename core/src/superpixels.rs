@@ -500,6 +500,8 @@ fn mark_all(lab: &[u16], w: usize, h: usize, words: usize, marks: &mut [u64]) {
 /// (empty outside the image).
 struct Rows<'a, C> {
     y: usize,
+    /// Whether rows `y - 1` and `y + 1` both exist.
+    inner: bool,
     colour: &'a [C],
     edge: &'a [u16],
     edge_up: &'a [u16],
@@ -528,6 +530,26 @@ impl Sweep<'_> {
         let Some(&s) = self.lab.get(i) else {
             return false;
         };
+        if rows.inner && x > 0 && x + 1 < w {
+            // Away from the border every neighbour exists.
+            let (Some(&u), Some(&l), Some(&r), Some(&d)) = (
+                self.lab.get(i - w),
+                self.lab.get(i - 1),
+                self.lab.get(i + 1),
+                self.lab.get(i + w),
+            ) else {
+                return false;
+            };
+            let (Some(&eu), Some(&el), Some(&er), Some(&ed)) = (
+                rows.edge_up.get(x),
+                rows.edge.get(x - 1),
+                rows.edge.get(x + 1),
+                rows.edge_down.get(x),
+            ) else {
+                return false;
+            };
+            return self.evaluate(rows, x, i, s, [u, l, r, d], [eu, el, er, ed], [true; 4]);
+        }
         // Neighbours up, left, right, down: whether they exist, their labels (this pixel's
         // own outside the image) and edge values (u16::MAX outside the image, which leaves
         // every minimum below unchanged).
@@ -539,12 +561,6 @@ impl Sweep<'_> {
             at(nv[2], i + 1).unwrap_or(s),
             at(nv[3], i + w).unwrap_or(s),
         ];
-        // A marked pixel has a neighbour of another label; this is the same condition, kept
-        // as a guard (element by element: comparing the array as a whole reads the four
-        // labels back as one word right after storing them one by one, which stalls).
-        if nl[0] == s && nl[1] == s && nl[2] == s && nl[3] == s {
-            return false;
-        }
         let ne = [
             rows.edge_up.get(x).copied().unwrap_or(u16::MAX),
             if nv[1] {
@@ -555,6 +571,31 @@ impl Sweep<'_> {
             rows.edge.get(x + 1).copied().unwrap_or(u16::MAX),
             rows.edge_down.get(x).copied().unwrap_or(u16::MAX),
         ];
+        self.evaluate(rows, x, i, s, nl, ne, nv)
+    }
+
+    /// The cost comparison and move of pixel `i` = (x, `rows.y`) of label `s`, given its
+    /// neighbours' existence `nv`, labels `nl` and edge values `ne` (as [`Sweep::visit`]
+    /// gathers them); true on a move.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn evaluate<C: Colour>(
+        &mut self,
+        rows: &Rows<'_, C>,
+        x: usize,
+        i: usize,
+        s: u16,
+        nl: [u16; 4],
+        ne: [u16; 4],
+        nv: [bool; 4],
+    ) -> bool {
+        let y = rows.y;
+        // A marked pixel has a neighbour of another label; this is the same condition, kept
+        // as a guard (element by element: comparing the array as a whole reads the four
+        // labels back as one word right after storing them one by one, which stalls).
+        if nl[0] == s && nl[1] == s && nl[2] == s && nl[3] == s {
+            return false;
+        }
         let Some(c) = rows.colour.get(x).map(|&c| c.q4()) else {
             return false;
         };
@@ -608,6 +649,27 @@ impl Sweep<'_> {
         if best == s {
             return false;
         }
+        self.apply(x, y, i, s, best, c, nl, nv);
+        true
+    }
+
+    /// Moves pixel `i` = (x, y) of colour `c` from label `s` to `best`: both regions' sums
+    /// and means, the label, and the marks of the pixel and its 4-neighbours (labels `nl`,
+    /// existence `nv`). Out of line: a small share of the visits move.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(never)]
+    fn apply(
+        &mut self,
+        x: usize,
+        y: usize,
+        i: usize,
+        s: u16,
+        best: u16,
+        c: [i32; 3],
+        nl: [u16; 4],
+        nv: [bool; 4],
+    ) {
+        let (w, h, weights) = (self.w, self.h, self.weights);
         if let Some(r) = self.regions.get_mut(usize::from(s)) {
             r.add(x, y, c, false);
             r.refresh(weights);
@@ -638,7 +700,6 @@ impl Sweep<'_> {
                 set_mark(self.marks, self.words, qx, qy, on);
             }
         }
-        true
     }
 }
 
@@ -687,6 +748,7 @@ fn sweeps<C: Colour, const MARKED: bool>(
             };
             let rows = Rows {
                 y,
+                inner: y > 0 && y + 1 < h,
                 colour,
                 edge,
                 edge_up: y.checked_sub(1).and_then(|u| edges.row(u)).unwrap_or(&[]),
