@@ -385,9 +385,33 @@ fn downsample(
         else {
             return Err(Error::EmptyImage);
         };
+        let (Some(oc), Some(oe)) = (
+            hrgb.get_mut(hy * hw..(hy + 1) * hw),
+            hedge.get_mut(hy * hw..(hy + 1) * hw),
+        ) else {
+            return Err(Error::EmptyImage);
+        };
         let rows_n: u32 = if y1 > y0 { 2 } else { 1 };
         let w = c0.len();
-        for hx in 0..hw {
+        // Whole 2x2 blocks: with 4 pixels, (16·Σc + 2) / 4 is exactly 4·Σc and the edge
+        // mean (Σe + 2) / 4 a shift.
+        let pairs = if rows_n == 2 { w / 2 } else { 0 };
+        let blocks = oc
+            .iter_mut()
+            .zip(oe.iter_mut())
+            .zip(c0.chunks_exact(2).zip(c1.chunks_exact(2)))
+            .zip(e0.chunks_exact(2).zip(e1.chunks_exact(2)))
+            .take(pairs);
+        for (((o, oe), (a, b)), (ea, eb)) in blocks {
+            if let ([a0, a1], [b0, b1], [ea0, ea1], [eb0, eb1]) = (a, b, ea, eb) {
+                *o = core::array::from_fn(|k| {
+                    (u16::from(a0[k]) + u16::from(a1[k]) + u16::from(b0[k]) + u16::from(b1[k])) << 2
+                });
+                let es = u32::from(*ea0) + u32::from(*ea1) + u32::from(*eb0) + u32::from(*eb1);
+                *oe = ((es + 2) >> 2) as u16;
+            }
+        }
+        for hx in pairs..hw {
             let (x0, x1) = (2 * hx, (2 * hx + 1).min(w - 1));
             let cols_n: u32 = if x1 > x0 { 2 } else { 1 };
             let cnt = rows_n * cols_n;
@@ -397,15 +421,20 @@ fn downsample(
             let ys = [(c0, e0), (c1, e1)];
             for &(cr, er) in &ys[..rows_n as usize] {
                 for &x in &xs[..cols_n as usize] {
-                    for (s, v) in cs.iter_mut().zip(cr[x]) {
+                    let (Some(c), Some(e)) = (cr.get(x), er.get(x)) else {
+                        return Err(Error::EmptyImage);
+                    };
+                    for (s, &v) in cs.iter_mut().zip(c) {
                         *s += u32::from(v);
                     }
-                    es += u32::from(er[x]);
+                    es += u32::from(*e);
                 }
             }
-            let i = hy * hw + hx;
-            hrgb[i] = cs.map(|s| ((s * 16 + cnt / 2) / cnt) as u16);
-            hedge[i] = ((es + cnt / 2) / cnt) as u16;
+            let (Some(o), Some(oe)) = (oc.get_mut(hx), oe.get_mut(hx)) else {
+                return Err(Error::EmptyImage);
+            };
+            *o = cs.map(|s| ((s * 16 + cnt / 2) / cnt) as u16);
+            *oe = ((es + cnt / 2) / cnt) as u16;
         }
     }
     Ok(())
