@@ -450,15 +450,37 @@ fn init_regions<C: Colour>(
     weights: &Weights,
 ) -> Result<(), Error> {
     regions.fill(Region::default());
-    for y in 0..h {
-        let Some(row) = rgb.row(y) else {
-            return Err(Error::EmptyImage);
-        };
-        for (x, (&l, &c)) in lab[y * w..(y + 1) * w].iter().zip(row).enumerate() {
-            if let Some(r) = regions.get_mut(usize::from(l)) {
-                r.add(x, y, c.q4(), true);
+    // Run by run of equal labels along each row: a run's sums are added at once (Σx of the
+    // columns `start..end` in closed form), the same integer sums as pixel by pixel.
+    let mut flush = |l: u16, start: usize, end: usize, y: usize, sc: [u64; 3]| {
+        if let Some(r) = regions.get_mut(usize::from(l)) {
+            let len = (end - start) as u64;
+            r.sx += (start + end - 1) as u64 * len / 2;
+            r.sy += y as u64 * len;
+            r.n += len;
+            for (s, v) in r.sc.iter_mut().zip(sc) {
+                *s += v;
             }
         }
+    };
+    for y in 0..h {
+        let (Some(row), Some(lrow)) = (rgb.row(y), lab.get(y * w..(y + 1) * w)) else {
+            return Err(Error::EmptyImage);
+        };
+        let Some(&first) = lrow.first() else {
+            continue;
+        };
+        let (mut run, mut start, mut sc) = (first, 0, [0u64; 3]);
+        for (x, (&l, &c)) in lrow.iter().zip(row).enumerate() {
+            if l != run {
+                flush(run, start, x, y, sc);
+                (run, start, sc) = (l, x, [0; 3]);
+            }
+            for (s, v) in sc.iter_mut().zip(c.q4()) {
+                *s += v as u64;
+            }
+        }
+        flush(run, start, lrow.len(), y, sc);
     }
     for r in regions.iter_mut() {
         r.refresh(weights);
