@@ -528,23 +528,50 @@ fn mark_all(lab: &[u16], w: usize, h: usize, words: usize, marks: &mut [u64]) {
             .and_then(|u| lab.get(u * w..(u + 1) * w))
             .unwrap_or(row);
         let dn = lab.get((y + 1) * w..(y + 2) * w).unwrap_or(row);
-        let mut bits = 0u64;
-        for (x, ((&s, &u), &d)) in row.iter().zip(up).zip(dn).enumerate() {
-            let left = x
-                .checked_sub(1)
-                .and_then(|l| row.get(l))
-                .is_some_and(|&v| v != s);
-            let right = row.get(x + 1).is_some_and(|&v| v != s);
-            let on = left | right | (u != s) | (d != s);
-            bits |= u64::from(on) << (x % 64);
-            if x % 64 == 63 || x + 1 == w {
-                if let Some(m) = mrow.get_mut(x / 64) {
-                    *m = bits;
-                }
-                bits = 0;
-            }
+        // Per word of 64 columns: `v` has the pixels differing from the one above or below,
+        // `hd` those differing from their right neighbour, which marks both of the pair
+        // (bit 63 of a word's `hd` marks column 0 of the next word).
+        let mut carry = 0u64;
+        for (k, m) in mrow.iter_mut().enumerate() {
+            let (x0, x1) = (k * 64, ((k + 1) * 64).min(w));
+            let (Some(seg), Some(su), Some(sd), Some(right)) = (
+                row.get(x0..x1),
+                up.get(x0..x1),
+                dn.get(x0..x1),
+                row.get(x0 + 1..(x1 + 1).min(w)),
+            ) else {
+                return;
+            };
+            let v = differ_bits(seg, su) | differ_bits(seg, sd);
+            let hd = differ_bits(seg, right);
+            *m = v | hd | (hd << 1) | carry;
+            carry = hd >> 63;
         }
     }
+}
+
+/// Bit `j` set where `a[j] != b[j]`, over the first 64 columns both slices have.
+fn differ_bits(a: &[u16], b: &[u16]) -> u64 {
+    if let (Ok(a), Ok(b)) = (<&[u16; 64]>::try_from(a), <&[u16; 64]>::try_from(b)) {
+        // A whole word: the compares as bytes (wide compares), then each 8 bytes of 0 or 1
+        // gathered into 8 bits by one multiplication (byte j lands in bit 56 + j).
+        let mut t = [0u8; 64];
+        for ((t, x), y) in t.iter_mut().zip(a).zip(b) {
+            *t = u8::from(x != y);
+        }
+        let mut m = 0u64;
+        for (k, c) in t.chunks_exact(8).enumerate() {
+            let mut q = [0u8; 8];
+            q.copy_from_slice(c);
+            m |= (u64::from_le_bytes(q).wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * k);
+        }
+        return m;
+    }
+    let mut m = 0u64;
+    for (j, (x, y)) in a.iter().zip(b).enumerate().take(64) {
+        m |= u64::from(x != y) << j;
+    }
+    m
 }
 
 /// The rows of one sweep row `y`: colours, edges of the row and of the rows above and below
@@ -1006,6 +1033,53 @@ mod tests {
                     runs[0].0 != start || w * h == 1,
                     "{w}x{h} case {case}: nothing moved"
                 );
+            }
+        }
+    }
+
+    /// The marks of a whole label map, word by word, are those of [`on_boundary`] pixel by
+    /// pixel, on random labels of few values (long runs and short ones) in sizes around the
+    /// word width.
+    #[test]
+    fn mark_all_matches_on_boundary() {
+        let mut seed = 0x9e37_79b9_u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        for (w, h) in [
+            (1usize, 1usize),
+            (1, 5),
+            (6, 1),
+            (63, 4),
+            (64, 3),
+            (65, 7),
+            (128, 2),
+            (200, 9),
+        ] {
+            for values in [1u32, 2, 3, 40] {
+                let lab: Vec<u16> = (0..w * h)
+                    .map(|_| {
+                        let r = next();
+                        if r % 8 == 0 {
+                            ((r >> 8) % values) as u16
+                        } else {
+                            0
+                        }
+                    })
+                    .collect();
+                let words = w.div_ceil(64);
+                let mut marks = vec![u64::MAX; mark_words(w, h)];
+                mark_all(&lab, w, h, words, &mut marks);
+                for y in 0..h {
+                    for x in 0..words * 64 {
+                        let bit = marks[y * words + x / 64] >> (x % 64) & 1 == 1;
+                        let want = x < w && on_boundary(&lab, w, h, x, y);
+                        assert_eq!(bit, want, "{w}x{h} values {values} at ({x},{y})");
+                    }
+                }
             }
         }
     }
