@@ -879,6 +879,9 @@ fn sweeps<C: Colour, const MARKED: bool>(
 /// Relabels 4-connected components in raster order (in place); components under `min_area`
 /// pixels and those past the 65535th join the region left of (or above) their first pixel.
 /// `queue` and `seen` hold `w·h` entries. Returns the region count.
+///
+/// A component is filled once, taking the next new label as it goes; one that then joins
+/// its neighbour is filled a second time over that label (no earlier region has it).
 fn relabel(
     lab: &mut [u16],
     w: usize,
@@ -888,61 +891,136 @@ fn relabel(
     seen: &mut [u8],
 ) -> usize {
     let n = w * h;
-    let (lab, queue, seen) = (&mut lab[..n], &mut queue[..n], &mut seen[..n]);
+    let (Some(lab), Some(queue), Some(seen)) =
+        (lab.get_mut(..n), queue.get_mut(..n), seen.get_mut(..n))
+    else {
+        return 0;
+    };
     seen.fill(0);
     let mut count = 0usize;
     for seed in 0..n {
-        if seen[seed] != 0 {
+        let (Some(&0), Some(&old)) = (seen.get(seed), lab.get(seed)) else {
             continue;
-        }
-        let old = lab[seed];
-        seen[seed] = 1;
-        queue[0] = seed as u32;
-        let (mut head, mut tail) = (0usize, 1usize);
-        while head < tail {
-            let p = queue[head] as usize;
-            head += 1;
-            let (x, y) = (p % w, p / w);
-            let mut visit = |q: usize, queue: &mut [u32], tail: &mut usize| {
-                if seen[q] == 0 && lab[q] == old {
-                    seen[q] = 1;
-                    queue[*tail] = q as u32;
-                    *tail += 1;
-                }
-            };
-            if y > 0 {
-                visit(p - w, queue, &mut tail);
-            }
-            if x > 0 {
-                visit(p - 1, queue, &mut tail);
-            }
-            if x + 1 < w {
-                visit(p + 1, queue, &mut tail);
-            }
-            if y + 1 < h {
-                visit(p + w, queue, &mut tail);
-            }
-        }
-        let (x, y) = (seed % w, seed / w);
-        let neighbour = if x > 0 {
-            Some(lab[seed - 1])
-        } else if y > 0 {
-            Some(lab[seed - w])
+        };
+        let neighbour = if seed % w > 0 {
+            lab.get(seed - 1).copied()
         } else {
-            None
+            seed.checked_sub(w).and_then(|j| lab.get(j).copied())
         };
-        let label = match neighbour {
-            Some(l) if tail < min_area || count >= MAX_REGIONS => l,
-            _ => {
-                count += 1;
-                (count - 1) as u16
+        let label = count.min(MAX_REGIONS) as u16;
+        let size = fill(
+            lab,
+            seen,
+            queue,
+            w,
+            h,
+            seed,
+            |l, s| s == 0 && l == old,
+            |l, s| {
+                *s = 1;
+                *l = label;
+            },
+        );
+        match neighbour {
+            Some(to) if size < min_area || count >= MAX_REGIONS => {
+                fill(
+                    lab,
+                    seen,
+                    queue,
+                    w,
+                    h,
+                    seed,
+                    |l, s| s != 0 && l == label,
+                    |l, _| *l = to,
+                );
             }
-        };
-        for &q in &queue[..tail] {
-            lab[q as usize] = label;
+            _ => count += 1,
         }
     }
     count
+}
+
+/// Scanline flood fill of a `w` x `h` map from `seed` over the 4-connected pixels whose
+/// label and visit mark `member` accepts; `claim` rewrites a pixel so that `member` no longer
+/// accepts it. `queue` holds the pixels whose row spans are still to extend (each pixel is
+/// claimed before it is queued, so at most `w·h`). Returns the pixels claimed.
+#[allow(clippy::too_many_arguments)]
+fn fill(
+    lab: &mut [u16],
+    seen: &mut [u8],
+    queue: &mut [u32],
+    w: usize,
+    h: usize,
+    seed: usize,
+    member: impl Fn(u16, u8) -> bool,
+    claim: impl Fn(&mut u16, &mut u8),
+) -> usize {
+    match (lab.get_mut(seed), seen.get_mut(seed), queue.first_mut()) {
+        (Some(l), Some(s), Some(q)) if member(*l, *s) => {
+            claim(l, s);
+            *q = seed as u32;
+        }
+        _ => return 0,
+    }
+    let (mut head, mut tail, mut claimed) = (0usize, 1usize, 0usize);
+    while head < tail {
+        let Some(&p) = queue.get(head) else {
+            break;
+        };
+        head += 1;
+        let p = p as usize;
+        let (x, y) = (p % w, p / w);
+        let row = y * w;
+        // The span of members through p along its row.
+        let (Some(lr), Some(sr)) = (lab.get_mut(row..row + w), seen.get_mut(row..row + w)) else {
+            break;
+        };
+        let (ll, lr) = lr.split_at_mut(x);
+        let (sl, sr) = sr.split_at_mut(x);
+        let mut left = 0;
+        for (l, s) in ll.iter_mut().rev().zip(sl.iter_mut().rev()) {
+            if !member(*l, *s) {
+                break;
+            }
+            claim(l, s);
+            left += 1;
+        }
+        let mut right = 0;
+        for (l, s) in lr.iter_mut().zip(sr.iter_mut()).skip(1) {
+            if !member(*l, *s) {
+                break;
+            }
+            claim(l, s);
+            right += 1;
+        }
+        let (xl, xr) = (x - left, x + right);
+        claimed += xr - xl + 1;
+        // The rows above and below: the first pixel of every run of members is claimed and
+        // queued; its own span takes the rest of the run.
+        for ny in [y.checked_sub(1), Some(y + 1).filter(|&d| d < h)]
+            .into_iter()
+            .flatten()
+        {
+            let start = ny * w + xl;
+            let range = start..ny * w + xr + 1;
+            let (Some(lr), Some(sr)) = (lab.get_mut(range.clone()), seen.get_mut(range)) else {
+                continue;
+            };
+            let mut run = false;
+            for (j, (l, s)) in lr.iter_mut().zip(sr.iter_mut()).enumerate() {
+                let inside = member(*l, *s);
+                if inside && !run {
+                    claim(l, s);
+                    if let Some(e) = queue.get_mut(tail) {
+                        *e = (start + j) as u32;
+                        tail += 1;
+                    }
+                }
+                run = inside;
+            }
+        }
+    }
+    claimed
 }
 
 #[cfg(test)]
@@ -1080,6 +1158,121 @@ mod tests {
                         assert_eq!(bit, want, "{w}x{h} values {values} at ({x},{y})");
                     }
                 }
+            }
+        }
+    }
+
+    /// Breadth-first relabelling pixel by pixel, the plain form of [`relabel`].
+    fn relabel_plain(lab: &mut [u16], w: usize, h: usize, min_area: usize) -> usize {
+        let n = w * h;
+        let mut seen = vec![false; n];
+        let mut queue = Vec::new();
+        let mut count = 0usize;
+        for seed in 0..n {
+            if seen[seed] {
+                continue;
+            }
+            let old = lab[seed];
+            seen[seed] = true;
+            queue.clear();
+            queue.push(seed);
+            let mut head = 0;
+            while head < queue.len() {
+                let p = queue[head];
+                head += 1;
+                let (x, y) = (p % w, p / w);
+                let mut near = Vec::new();
+                if y > 0 {
+                    near.push(p - w);
+                }
+                if x > 0 {
+                    near.push(p - 1);
+                }
+                if x + 1 < w {
+                    near.push(p + 1);
+                }
+                if y + 1 < h {
+                    near.push(p + w);
+                }
+                for q in near {
+                    if !seen[q] && lab[q] == old {
+                        seen[q] = true;
+                        queue.push(q);
+                    }
+                }
+            }
+            let neighbour = if seed % w > 0 {
+                Some(lab[seed - 1])
+            } else if seed >= w {
+                Some(lab[seed - w])
+            } else {
+                None
+            };
+            let label = match neighbour {
+                Some(l) if queue.len() < min_area || count >= MAX_REGIONS => l,
+                _ => {
+                    count += 1;
+                    (count - 1) as u16
+                }
+            };
+            for &q in &queue {
+                lab[q] = label;
+            }
+        }
+        count
+    }
+
+    /// The scanline relabelling gives the labels and count of the plain one, on random maps
+    /// of few labels (components of every shape, holes, spirals of runs) and on a map of more
+    /// than 65535 components.
+    #[test]
+    fn relabel_matches_plain_relabel() {
+        let mut seed = 0x1234_5677_u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        let mut maps: Vec<(usize, usize, Vec<u16>)> = Vec::new();
+        for (w, h) in [
+            (1usize, 1usize),
+            (1, 9),
+            (8, 1),
+            (13, 11),
+            (64, 20),
+            (97, 33),
+        ] {
+            for values in [1u32, 2, 3, 7] {
+                let lab = (0..w * h)
+                    .map(|_| {
+                        let r = next();
+                        if r % 4 == 0 {
+                            ((r >> 8) % values) as u16
+                        } else {
+                            (r >> 20) as u16 % 2
+                        }
+                    })
+                    .collect();
+                maps.push((w, h, lab));
+            }
+        }
+        let (w, h) = (600, 500);
+        maps.push((
+            w,
+            h,
+            (0..w * h).map(|i| ((i % w + i / w) % 2) as u16).collect(),
+        ));
+        for (w, h, lab) in maps {
+            for min_area in [0, 1, 2, 4, 9] {
+                let mut want = lab.clone();
+                let n_want = relabel_plain(&mut want, w, h, min_area);
+                let mut got = lab.clone();
+                let mut q = vec![0u32; w * h];
+                let mut s = vec![0u8; w * h];
+                let n_got = relabel(&mut got, w, h, min_area, &mut q, &mut s);
+                assert_eq!(n_got, n_want, "{w}x{h} min_area {min_area}");
+                assert!(got == want, "{w}x{h} min_area {min_area}");
             }
         }
     }
