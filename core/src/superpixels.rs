@@ -602,32 +602,38 @@ impl Sweep<'_> {
     /// Evaluates pixel (x, `rows.y`) and moves it to the cheapest candidate label; true on a
     /// move.
     #[inline(always)]
-    fn visit<C: Colour>(&mut self, rows: &Rows<'_, C>, x: usize) -> bool {
+    fn visit<C: Colour, const MARKED: bool>(&mut self, rows: &Rows<'_, C>, x: usize) -> bool {
         let (w, h, y) = (self.w, self.h, rows.y);
         let i = y * w + x;
-        let Some(&s) = self.lab.get(i) else {
-            return false;
-        };
         if rows.inner && x > 0 && x + 1 < w {
             // Away from the border every neighbour exists.
-            let (Some(&u), Some(&l), Some(&r), Some(&d)) = (
+            let (Some(&u), Some(&[l, s, r]), Some(&d)) = (
                 self.lab.get(i - w),
-                self.lab.get(i - 1),
-                self.lab.get(i + 1),
+                self.lab.get(i - 1..i + 2),
                 self.lab.get(i + w),
             ) else {
                 return false;
             };
-            let (Some(&eu), Some(&el), Some(&er), Some(&ed)) = (
+            let (Some(&eu), Some(&[el, _, er]), Some(&ed)) = (
                 rows.edge_up.get(x),
-                rows.edge.get(x - 1),
-                rows.edge.get(x + 1),
+                rows.edge.get(x - 1..x + 2),
                 rows.edge_down.get(x),
             ) else {
                 return false;
             };
-            return self.evaluate(rows, x, i, s, [u, l, r, d], [eu, el, er, ed], [true; 4]);
+            return self.evaluate::<C, MARKED>(
+                rows,
+                x,
+                i,
+                s,
+                [u, l, r, d],
+                [eu, el, er, ed],
+                [true; 4],
+            );
         }
+        let Some(&s) = self.lab.get(i) else {
+            return false;
+        };
         // Neighbours up, left, right, down: whether they exist, their labels (this pixel's
         // own outside the image) and edge values (u16::MAX outside the image, which leaves
         // every minimum below unchanged).
@@ -649,7 +655,7 @@ impl Sweep<'_> {
             rows.edge.get(x + 1).copied().unwrap_or(u16::MAX),
             rows.edge_down.get(x).copied().unwrap_or(u16::MAX),
         ];
-        self.evaluate(rows, x, i, s, nl, ne, nv)
+        self.evaluate::<C, MARKED>(rows, x, i, s, nl, ne, nv)
     }
 
     /// The cost comparison and move of pixel `i` = (x, `rows.y`) of label `s`, given its
@@ -657,7 +663,7 @@ impl Sweep<'_> {
     /// gathers them); true on a move.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn evaluate<C: Colour>(
+    fn evaluate<C: Colour, const MARKED: bool>(
         &mut self,
         rows: &Rows<'_, C>,
         x: usize,
@@ -668,10 +674,11 @@ impl Sweep<'_> {
         nv: [bool; 4],
     ) -> bool {
         let y = rows.y;
-        // A marked pixel has a neighbour of another label; this is the same condition, kept
-        // as a guard (element by element: comparing the array as a whole reads the four
-        // labels back as one word right after storing them one by one, which stalls).
-        if nl[0] == s && nl[1] == s && nl[2] == s && nl[3] == s {
+        // A pixel whose neighbours all share its label has no other candidate and stays;
+        // the plain sweep skips it here, a marked one never visits it (element by element:
+        // comparing the array as a whole reads the four labels back as one word right after
+        // storing them one by one, which stalls).
+        if !MARKED && nl[0] == s && nl[1] == s && nl[2] == s && nl[3] == s {
             return false;
         }
         let Some(c) = rows.colour.get(x).map(|&c| c.q4()) else {
@@ -854,7 +861,7 @@ fn sweeps<C: Colour, const MARKED: bool>(
                     if x >= w {
                         break;
                     }
-                    if sweep.visit(&rows, x) {
+                    if sweep.visit::<C, MARKED>(&rows, x) {
                         moved += 1;
                         m = sweep.marks.get(base + k).copied().unwrap_or(0) & (u64::MAX << b << 1);
                     } else {
@@ -863,7 +870,7 @@ fn sweeps<C: Colour, const MARKED: bool>(
                 }
             } else {
                 for x in 0..w {
-                    if sweep.visit(&rows, x) {
+                    if sweep.visit::<C, MARKED>(&rows, x) {
                         moved += 1;
                     }
                 }
