@@ -346,10 +346,20 @@ pub fn segment(
         marks,
     )?;
 
-    for y in 0..h {
-        let src = &hlab[(y / 2) * hw..(y / 2 + 1) * hw];
-        for (x, l) in labels[y * w..(y + 1) * w].iter_mut().enumerate() {
-            *l = src[x / 2];
+    // Nearest upsampling: every half-resolution label twice along a row, every row twice.
+    for (y, row) in labels.chunks_exact_mut(w).enumerate() {
+        let Some(src) = hlab.get((y / 2) * hw..(y / 2 + 1) * hw) else {
+            return Err(Error::EmptyImage);
+        };
+        for (pair, &l) in row.chunks_exact_mut(2).zip(src) {
+            if let [a, b] = pair {
+                (*a, *b) = (l, l);
+            }
+        }
+        if w % 2 == 1 {
+            if let (Some(last), Some(&l)) = (row.last_mut(), src.last()) {
+                *last = l;
+            }
         }
     }
     let fw = Weights::full(config);
