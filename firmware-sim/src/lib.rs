@@ -35,13 +35,13 @@ pub const DEFAULT_FRAME: (u32, u32) = (2048, 1024);
 pub const M4_FRAME: (usize, usize) = (160, 120);
 
 /// Static scratch of the Cortex-M4 build: `FrameLoop::scratch_len` of its bundle with
-/// [`firmware::m4_config`] is 1,278,561 bytes (measured); 1.25 MiB leaves 31 KB for core
+/// [`firmware::m4_config`] is 1,262,173 bytes (measured); 1.25 MiB leaves 47 KB for core
 /// changes. `tests/tests/firmware_golden.rs` checks it still suffices.
 pub const M4_SCRATCH: usize = 1_310_720;
 
 /// Static scratch of the aarch64 build: `FrameLoop::scratch_len` of `models/tod-default.todm`
-/// (2048 x 1024, four layers) with [`firmware::aarch64_config`] is 20,418,452 bytes
-/// (measured: the detector's 16,204,144 plus the probability map and the box list); 22 MiB.
+/// (2048 x 1024, four layers) with [`firmware::aarch64_config`] is 20,418,448 bytes
+/// (measured: the detector's 16,204,140 plus the probability map and the box list); 22 MiB.
 pub const AARCH64_SCRATCH: usize = 22 << 20;
 
 /// Seed of the aarch64 build's procedural frame ([`scene::draw`]).

@@ -69,7 +69,8 @@
 //! group (`max_groups`, default 8192: 0.69 MB) 84 bytes, 8 bytes per affinity link
 //! (`max_affinities`, default 2^17: 1.0 MB), 24 bytes per candidate (the box, and its place
 //! in the area-sorted list the NMS searches), 8 per perimeter length and the refinement's
-//! memo (64 KiB).
+//! memo (16 bytes per entry, half the candidate store rounded to a power of two within
+//! 256..4096 entries: 64 KiB by default).
 //!
 //! The integral images hold `u32`: every sum is exact while the layer's grouped magnitude is
 //! below 2^32 Q0.16 units (65536 full-strength pixels; the shipped bundle's layers reach at
@@ -289,17 +290,26 @@ struct Memo {
     exact: u32,
 }
 
-/// Entries of the refinement's score memo (a power of two; direct-mapped).
-const MEMO_LEN: usize = 1 << 12;
+/// Most entries of the refinement's score memo (a power of two; direct-mapped). Larger
+/// memos answer no more of the default search's moves.
+const MEMO_MAX: usize = 1 << 12;
+
+/// Entries of the memo for a candidate store of `cands` boxes: half of it, as a power of two
+/// between 256 and [`MEMO_MAX`], so that small configurations (the microcontroller build's
+/// 2000 candidates) keep a small memo. Its size changes no result, only how many moves it
+/// answers.
+fn memo_len(cands: usize) -> usize {
+    (cands / 2).next_power_of_two().clamp(1 << 8, MEMO_MAX)
+}
 
 /// The memo key of a box (sides are at most [`MAX_SIDE`] < 2^16).
 fn memo_key(b: &B) -> u64 {
     (b.x0 as u64) | (b.y0 as u64) << 16 | (b.x1 as u64) << 32 | (b.y1 as u64) << 48
 }
 
-/// The memo slot of a key (multiplicative hashing).
-fn memo_slot(key: u64) -> usize {
-    (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - MEMO_LEN.trailing_zeros())) as usize
+/// The memo slot of a key in a memo of `2^bits` entries (multiplicative hashing).
+fn memo_slot(key: u64, bits: u32) -> usize {
+    (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - bits)) as usize
 }
 
 /// Groups the buffers are sized for.
@@ -330,7 +340,7 @@ pub fn scratch_len(config: &EdgeBoxConfig, width: usize, height: usize, capacity
         + bytes_for::<u64>(2 * (width + height) + 1)
         + bytes_for::<Proposal>(cand_cap(config, capacity))
         + bytes_for::<u32>(cand_cap(config, capacity))
-        + bytes_for::<Memo>(MEMO_LEN)
+        + bytes_for::<Memo>(memo_len(cand_cap(config, capacity)))
 }
 
 /// Smallest difference of two orientations mod π, π/65536 units.
@@ -511,7 +521,7 @@ impl Scorer<'_> {
     /// answers `None` for every floor of at least `v`; anything else is scored and stored.
     fn score_memo(&mut self, b: &B, floor: u32) -> Option<u32> {
         let key = memo_key(b);
-        let slot = memo_slot(key);
+        let slot = memo_slot(key, self.memo.len().trailing_zeros());
         if let Some(m) = self.memo.get(slot).copied() {
             if m.key == key {
                 if m.exact != 0 {
@@ -1245,7 +1255,7 @@ fn propose_shifted(
     let queue: &mut [u32] = arena.take(gcap + 1)?;
     let cands: &mut [Proposal] = arena.take(cand_cap(config, out.len()))?;
     let by_area: &mut [u32] = arena.take(cand_cap(config, out.len()))?;
-    let memo: &mut [Memo] = arena.take(MEMO_LEN)?;
+    let memo: &mut [Memo] = arena.take(memo_len(cand_cap(config, out.len())))?;
     let mut sc = Scorer {
         w,
         h,
@@ -2052,12 +2062,18 @@ mod tests {
                         }
                         let k = memo_key(&B { x0, y0, x1, y1 });
                         assert_ne!(k, 0);
-                        assert!(memo_slot(k) < MEMO_LEN);
+                        for len in [memo_len(0), memo_len(2000), memo_len(10_000)] {
+                            assert!(memo_slot(k, len.trailing_zeros()) < len);
+                        }
                         keys.push(k);
                     }
                 }
             }
         }
+        assert_eq!(
+            [memo_len(0), memo_len(2000), memo_len(10_000)],
+            [256, 1024, MEMO_MAX]
+        );
         let n = keys.len();
         keys.sort_unstable();
         keys.dedup();
