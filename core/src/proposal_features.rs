@@ -286,9 +286,10 @@ const fn div_round(n: u64, d: u64) -> u64 {
 
 /// H bin of each whole degree 0..360: bin `i` when `H_BIN_EDGES[i] ≤ deg < H_BIN_EDGES[i + 1]`
 /// (the last interval merging into bin 0). As the edges are whole degrees, the bin of `H` is
-/// the bin of `⌊H⌋`.
-const H_BIN_OF_DEGREE: [u8; 360] = {
-    let mut t = [0u8; 360];
+/// the bin of `⌊H⌋`. Entries 360.. are 0 and never read; the power-of-two length lets [`hsv`]
+/// index by a mask.
+const H_BIN_OF_DEGREE: [u8; 512] = {
+    let mut t = [0u8; 512];
     let mut d = 0;
     while d < 360 {
         let mut i = 0;
@@ -335,6 +336,14 @@ fn div_by(x: u32, r: u64) -> u32 {
     ((u64::from(x) * r) >> RECIP_SHIFT) as u32
 }
 
+/// `min(15, ⌊16·n/d⌋)` from `q = round(65536·n/d)`, for `d ≤ 255`: `q >> 12`. When `16·n/d`
+/// is a whole `k`, `q = 4096·k`; otherwise it is at least `1/d` below the next whole `k`, so
+/// `65536·n/d ≤ 4096·k − 16` and the rounding stays below `4096·k`.
+#[inline(always)]
+fn bin_of_q16(q: u32) -> u8 {
+    (q >> 12).min(15) as u8
+}
+
 /// Integer HSV of an RGB pixel (see the module doc). Divisions are multiplications by the
 /// reciprocal tables above, with the same quotients: boxes and rings read about 2 k pixels
 /// each, so this runs a few million times a frame.
@@ -361,10 +370,11 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
     let (h, h_bin) = if delta == 0 {
         (0, H_BIN_OF_DEGREE[0])
     } else {
-        let rd = RECIP_6DELTA[delta as usize];
+        // delta ≤ 255 and degree < 360: the masks only spare the bounds checks.
+        let rd = RECIP_6DELTA[delta as usize & 255];
         // num < 6·delta ≤ 1530: 360·num < 2^20 and (num << 16) + 3·delta < 2^27.
         let degree = div_by(360 * num, rd) as usize;
-        let h_bin = H_BIN_OF_DEGREE.get(degree).copied().unwrap_or(0);
+        let h_bin = H_BIN_OF_DEGREE[degree & 511];
         // Saturate rather than wrap: a hue just below 360° stays near 1, as in the float.
         let h = div_by((num << 16) + 3 * delta, rd).min(65535);
         (h, h_bin)
@@ -372,12 +382,11 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
     let (s, s_bin) = if max == 0 {
         (0, 0)
     } else {
-        let rm = RECIP_MAX[max as usize];
-        let s = div_by((delta << 16) + max / 2, rm);
-        (s, div_by(16 * delta, rm).min(15) as u8)
+        let s = div_by((delta << 16) + max / 2, RECIP_MAX[max as usize & 255]);
+        (s, bin_of_q16(s))
     };
     let v = ((max << 16) + 127) / 255;
-    let v_bin = ((16 * max) / 255).min(15) as u8;
+    let v_bin = bin_of_q16(v);
     Hsv {
         h,
         s,
@@ -434,9 +443,16 @@ impl ColourStats {
             self.sq[c] += u64::from(v) * u64::from(v);
         }
         for (c, b) in [p.h_bin, p.s_bin, p.v_bin].into_iter().enumerate() {
-            if let Some(x) = self.hist[c].get_mut(usize::from(b)) {
-                *x += 1;
-            }
+            // Bins are below HSV_BINS: the mask only spares the bounds check.
+            self.hist[c][usize::from(b) & (HSV_BINS - 1)] += 1;
+        }
+    }
+
+    /// Adds every `step`-th pixel of `row`, from its first.
+    #[inline(always)]
+    fn add_row(&mut self, row: &[[u8; 3]], step: usize) {
+        for &c in row.iter().step_by(step) {
+            self.add(hsv(c));
         }
     }
 
@@ -483,41 +499,42 @@ fn q16(num: u64, den: u64) -> i32 {
 fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES] {
     let r = p.rect();
     let (bw, bh) = (r.w as usize, r.h as usize);
+    let (bx, by) = (r.x as usize, r.y as usize);
     let (fw, fh) = (maps.width as u64, maps.height as u64);
     let mut f = [0i32; PROPOSAL_FEATURES];
 
-    // Sampled edge statistics and box colour.
+    // Sampled edge statistics and box colour. The mode is tracked as counts grow: the level
+    // whose count passes the best count, or equals it from a smaller level, takes over, which
+    // leaves the smallest level of the highest count.
     let s = sample_stride(bw, bh);
     let mut levels = [0u32; 256];
+    let (mut mode, mut mode_count) = (0usize, 0u32);
     let (mut max_e, mut nonzero) = (0u16, 0u32);
     let mut inner = ColourStats::new();
-    for y in (r.y as usize..r.y as usize + bh).step_by(s) {
-        let (Some(erow), Some(crow)) = (maps.edges.row(y), maps.rgb_row(y)) else {
+    for y in (by..by + bh).step_by(s) {
+        let erow = maps.edges.row(y).and_then(|row| row.get(bx..bx + bw));
+        let crow = maps.rgb_row(y).and_then(|row| row.get(bx..bx + bw));
+        let (Some(erow), Some(crow)) = (erow, crow) else {
             continue;
         };
-        for x in (r.x as usize..r.x as usize + bw).step_by(s) {
-            if let (Some(&e), Some(&c)) = (erow.get(x), crow.get(x)) {
-                if e > 0 {
-                    max_e = max_e.max(e);
-                    nonzero += 1;
-                    if let Some(l) = levels.get_mut(usize::from(e >> MODE_SHIFT)) {
-                        *l += 1;
-                    }
+        for (&e, &c) in erow.iter().zip(crow).step_by(s) {
+            if e > 0 {
+                max_e = max_e.max(e);
+                nonzero += 1;
+                let level = usize::from(e >> MODE_SHIFT);
+                let count = &mut levels[level & 255];
+                *count += 1;
+                if *count > mode_count || (*count == mode_count && level < mode) {
+                    (mode, mode_count) = (level, *count);
                 }
-                inner.add(hsv(c));
             }
+            inner.add(hsv(c));
         }
     }
     if nonzero > 0 {
-        let mut mode = 0usize;
-        for (i, &c) in levels.iter().enumerate() {
-            if c > levels[mode] {
-                mode = i;
-            }
-        }
         f[0] = i32::from(max_e);
         f[1] = ((mode as i32) << MODE_SHIFT) + (1 << (MODE_SHIFT - 1));
-        f[2] = q16(u64::from(levels[mode]), u64::from(nonzero));
+        f[2] = q16(u64::from(mode_count), u64::from(nonzero));
     }
 
     // Exact sums.
@@ -544,20 +561,22 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
         f[14 + ch] = inner.std(ch);
     }
     let g = ring_rect(r, maps.width, maps.height);
-    let gs = sample_stride(g.w as usize, g.h as usize);
+    let (gx, gw) = (g.x as usize, g.w as usize);
+    let gs = sample_stride(gw, g.h as usize);
+    // On the box's rows the samples left of the box are the row's first `bx − gx` pixels; the
+    // first sample right of it is the first multiple of `gs` at or past the box's right edge.
+    let left = bx - gx;
+    let right = (bx + bw - gx).div_ceil(gs) * gs;
     let mut ring = ColourStats::new();
     for y in (g.y as usize..g.bottom() as usize).step_by(gs) {
-        let Some(crow) = maps.rgb_row(y) else {
+        let Some(crow) = maps.rgb_row(y).and_then(|row| row.get(gx..gx + gw)) else {
             continue;
         };
-        let in_rows = (r.y as usize..r.bottom() as usize).contains(&y);
-        for x in (g.x as usize..g.right() as usize).step_by(gs) {
-            if in_rows && (r.x as usize..r.right() as usize).contains(&x) {
-                continue;
-            }
-            if let Some(&c) = crow.get(x) {
-                ring.add(hsv(c));
-            }
+        if (by..by + bh).contains(&y) {
+            ring.add_row(crow.get(..left).unwrap_or(&[]), gs);
+            ring.add_row(crow.get(right..).unwrap_or(&[]), gs);
+        } else {
+            ring.add_row(crow, gs);
         }
     }
     for ch in 0..3 {
@@ -619,6 +638,94 @@ mod tests {
 
     fn prop(x: u32, y: u32, w: u32, h: u32, score: u32) -> Proposal {
         Proposal { x, y, w, h, score }
+    }
+
+    /// [`box_features`] written plainly: every sample column tested against the box, the
+    /// mode by a scan of the histogram.
+    fn box_features_plain(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES] {
+        let r = p.rect();
+        let (bw, bh) = (r.w as usize, r.h as usize);
+        let (fw, fh) = (maps.width as u64, maps.height as u64);
+        let mut f = [0i32; PROPOSAL_FEATURES];
+
+        // Sampled edge statistics and box colour.
+        let s = sample_stride(bw, bh);
+        let mut levels = [0u32; 256];
+        let (mut max_e, mut nonzero) = (0u16, 0u32);
+        let mut inner = ColourStats::new();
+        for y in (r.y as usize..r.y as usize + bh).step_by(s) {
+            let (Some(erow), Some(crow)) = (maps.edges.row(y), maps.rgb_row(y)) else {
+                continue;
+            };
+            for x in (r.x as usize..r.x as usize + bw).step_by(s) {
+                if let (Some(&e), Some(&c)) = (erow.get(x), crow.get(x)) {
+                    if e > 0 {
+                        max_e = max_e.max(e);
+                        nonzero += 1;
+                        if let Some(l) = levels.get_mut(usize::from(e >> MODE_SHIFT)) {
+                            *l += 1;
+                        }
+                    }
+                    inner.add(hsv(c));
+                }
+            }
+        }
+        if nonzero > 0 {
+            let mut mode = 0usize;
+            for (i, &c) in levels.iter().enumerate() {
+                if c > levels[mode] {
+                    mode = i;
+                }
+            }
+            f[0] = i32::from(max_e);
+            f[1] = ((mode as i32) << MODE_SHIFT) + (1 << (MODE_SHIFT - 1));
+            f[2] = q16(u64::from(levels[mode]), u64::from(nonzero));
+        }
+
+        // Exact sums.
+        let c = central_rect(r);
+        let (cs, cn) = maps.edge_sums(c);
+        // Edge sums are in Q0.16 units already: the mean is their plain quotient.
+        f[3] = div_round(cs, c.area()) as i32;
+        f[4] = q16(cn, c.area());
+        let (ws, wn) = maps.edge_sums(r);
+        f[5] = div_round(ws, r.area()) as i32;
+        f[6] = q16(wn, r.area());
+
+        // Geometry.
+        f[7] = q16(r.area(), fw * fh);
+        f[8] = q16(u64::from(r.w), u64::from(r.h));
+        f[9] = p.score.min(i32::MAX as u32) as i32;
+        f[10] = q16(2 * u64::from(r.x) + u64::from(r.w), 2 * fw);
+        f[11] = q16(2 * u64::from(r.y) + u64::from(r.h), 2 * fh);
+        f[12] = q16(u64::from(r.w), fw);
+        f[13] = q16(u64::from(r.h), fh);
+
+        // Colour spread and contrast against the ring.
+        for ch in 0..3 {
+            f[14 + ch] = inner.std(ch);
+        }
+        let g = ring_rect(r, maps.width, maps.height);
+        let gs = sample_stride(g.w as usize, g.h as usize);
+        let mut ring = ColourStats::new();
+        for y in (g.y as usize..g.bottom() as usize).step_by(gs) {
+            let Some(crow) = maps.rgb_row(y) else {
+                continue;
+            };
+            let in_rows = (r.y as usize..r.bottom() as usize).contains(&y);
+            for x in (g.x as usize..g.right() as usize).step_by(gs) {
+                if in_rows && (r.x as usize..r.right() as usize).contains(&x) {
+                    continue;
+                }
+                if let Some(&c) = crow.get(x) {
+                    ring.add(hsv(c));
+                }
+            }
+        }
+        for ch in 0..3 {
+            f[17 + ch] = cosine_distance(&inner.hist[ch], &ring.hist[ch]);
+        }
+        f
     }
 
     /// An 8x4 frame: edges written as ASCII art ('.' 0, digits d · 4096), grey left half,
@@ -688,6 +795,57 @@ mod tests {
             "{}",
             f[15]
         );
+    }
+
+    /// Random frames (edges from a few levels, so modes tie often) and boxes of every size,
+    /// strides above 1 included: [`box_features`] gives [`box_features_plain`]'s features.
+    #[test]
+    fn box_features_match_the_plain_version() {
+        let mut seed = 0x9e37_79b9_u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        for (w, h) in [(150usize, 90usize), (7, 300), (97, 61)] {
+            let rgb: Vec<[u8; 3]> = (0..w * h)
+                .map(|_| {
+                    let v = next();
+                    [v as u8, (v >> 8) as u8, (v >> 16) as u8]
+                })
+                .collect();
+            let edges: Vec<u16> = (0..w * h)
+                .map(|_| match next() % 4 {
+                    0 => 0,
+                    1 => 300,
+                    2 => 9000,
+                    _ => (next() >> 16) as u16,
+                })
+                .collect();
+            let mut scratch = vec![0u8; scratch_len(w, h)];
+            let maps = prepare(
+                ImageView::new(&rgb, w, h).unwrap(),
+                ImageView::new(&edges, w, h).unwrap(),
+                &mut scratch,
+            )
+            .unwrap();
+            let mut boxes = vec![prop(0, 0, w as u32, h as u32, 3), prop(0, 0, 1, 1, 0)];
+            for _ in 0..400 {
+                let bw = 1 + next() % w as u32;
+                let bh = 1 + next() % h as u32;
+                let x = next() % (w as u32 - bw + 1);
+                let y = next() % (h as u32 - bh + 1);
+                boxes.push(prop(x, y, bw, bh, next()));
+            }
+            for b in &boxes {
+                assert_eq!(
+                    box_features(&maps, b),
+                    box_features_plain(&maps, b),
+                    "{b:?}"
+                );
+            }
+        }
     }
 
     #[test]
