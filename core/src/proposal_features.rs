@@ -330,6 +330,17 @@ const RECIP_6DELTA: [u64; 256] = {
     t
 };
 
+/// V of each `max = 0..256`: `round(max · 65536 / 255)`.
+const V_OF_MAX: [u32; 256] = {
+    let mut t = [0u32; 256];
+    let mut m = 0;
+    while m < 256 {
+        t[m] = (((m as u32) << 16) + 127) / 255;
+        m += 1;
+    }
+    t
+};
+
 /// `⌊x / d⌋` by the reciprocal `r` of `d` (see [`RECIP_SHIFT`]).
 #[inline(always)]
 fn div_by(x: u32, r: u64) -> u32 {
@@ -385,7 +396,7 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
         let s = div_by((delta << 16) + max / 2, RECIP_MAX[max as usize & 255]);
         (s, bin_of_q16(s))
     };
-    let v = ((max << 16) + 127) / 255;
+    let v = V_OF_MAX[max as usize & 255];
     let v_bin = bin_of_q16(v);
     Hsv {
         h,
@@ -517,7 +528,9 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
         let (Some(erow), Some(crow)) = (erow, crow) else {
             continue;
         };
-        for (&e, &c) in erow.iter().zip(crow).step_by(s) {
+        let mut i = 0;
+        while let (Some(&e), Some(&c)) = (erow.get(i), crow.get(i)) {
+            i += s;
             if e > 0 {
                 max_e = max_e.max(e);
                 nonzero += 1;
