@@ -308,7 +308,8 @@ const H_BIN_OF_DEGREE: [u8; 512] = {
 /// [`hsv`] takes meets both (checked on every colour by a test).
 const RECIP_SHIFT: u32 = 39;
 
-/// `⌊2^39 / d⌋ + 1` for `d = 0..256` (entry 0 unused): the divisions by `max`.
+/// `⌊2^39 / d⌋ + 1` for `d = 0..256`, the divisions by `max`; entry 0 is 0, so a black pixel
+/// (`max = 0`) gets S = 0 from the same formula.
 const RECIP_MAX: [u64; 256] = {
     let mut t = [0u64; 256];
     let mut d = 1;
@@ -319,7 +320,8 @@ const RECIP_MAX: [u64; 256] = {
     t
 };
 
-/// `⌊2^39 / (6·Δ)⌋ + 1` for `Δ = 0..256` (entry 0 unused): the divisions of the hue ratio.
+/// `⌊2^39 / (6·Δ)⌋ + 1` for `Δ = 0..256`, the divisions of the hue ratio; entry 0 is 0, so a
+/// grey pixel (`Δ = 0`) gets H = 0 and the bin of 0° from the same formula.
 const RECIP_6DELTA: [u64; 256] = {
     let mut t = [0u64; 256];
     let mut d = 1;
@@ -364,10 +366,9 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
     let max = r.max(g).max(b);
     let min = r.min(g).min(b);
     let delta = max - min;
-    // Hue as the ratio num / (6·delta) of the full circle, num in [0, 6·delta).
-    let num = if delta == 0 {
-        0
-    } else if max == r {
+    // Hue as the ratio num / (6·delta) of the full circle, num in [0, 6·delta) (0 for grey,
+    // where max = r and g = b).
+    let num = if max == r {
         if g >= b {
             g - b
         } else {
@@ -378,24 +379,15 @@ pub fn hsv(p: [u8; 3]) -> Hsv {
     } else {
         4 * delta + r - g
     };
-    let (h, h_bin) = if delta == 0 {
-        (0, H_BIN_OF_DEGREE[0])
-    } else {
-        // delta ≤ 255 and degree < 360: the masks only spare the bounds checks.
-        let rd = RECIP_6DELTA[delta as usize & 255];
-        // num < 6·delta ≤ 1530: 360·num < 2^20 and (num << 16) + 3·delta < 2^27.
-        let degree = div_by(360 * num, rd) as usize;
-        let h_bin = H_BIN_OF_DEGREE[degree & 511];
-        // Saturate rather than wrap: a hue just below 360° stays near 1, as in the float.
-        let h = div_by((num << 16) + 3 * delta, rd).min(65535);
-        (h, h_bin)
-    };
-    let (s, s_bin) = if max == 0 {
-        (0, 0)
-    } else {
-        let s = div_by((delta << 16) + max / 2, RECIP_MAX[max as usize & 255]);
-        (s, bin_of_q16(s))
-    };
+    // delta ≤ 255, max ≤ 255 and degree < 360: the masks only spare the bounds checks.
+    let rd = RECIP_6DELTA[delta as usize & 255];
+    // num < 6·delta ≤ 1530: 360·num < 2^20 and (num << 16) + 3·delta < 2^27.
+    let degree = div_by(360 * num, rd) as usize;
+    let h_bin = H_BIN_OF_DEGREE[degree & 511];
+    // Saturate rather than wrap: a hue just below 360° stays near 1, as in the float.
+    let h = div_by((num << 16) + 3 * delta, rd).min(65535);
+    let s = div_by((delta << 16) + max / 2, RECIP_MAX[max as usize & 255]);
+    let s_bin = bin_of_q16(s);
     let v = V_OF_MAX[max as usize & 255];
     let v_bin = bin_of_q16(v);
     Hsv {
@@ -431,7 +423,6 @@ fn isqrt_u128(n: u128) -> u128 {
 /// Running sums and histograms of the sampled HSV values of one pixel set.
 #[derive(Clone, Copy)]
 struct ColourStats {
-    n: u64,
     sum: [u64; 3],
     sq: [u64; 3],
     hist: [[u32; HSV_BINS]; 3],
@@ -440,7 +431,6 @@ struct ColourStats {
 impl ColourStats {
     const fn new() -> Self {
         Self {
-            n: 0,
             sum: [0; 3],
             sq: [0; 3],
             hist: [[0; HSV_BINS]; 3],
@@ -448,7 +438,6 @@ impl ColourStats {
     }
 
     fn add(&mut self, p: Hsv) {
-        self.n += 1;
         for (c, v) in [p.h, p.s, p.v].into_iter().enumerate() {
             self.sum[c] += u64::from(v);
             self.sq[c] += u64::from(v) * u64::from(v);
@@ -462,14 +451,17 @@ impl ColourStats {
     /// Adds every `step`-th pixel of `row`, from its first.
     #[inline(always)]
     fn add_row(&mut self, row: &[[u8; 3]], step: usize) {
-        for &c in row.iter().step_by(step) {
+        let mut i = 0;
+        while let Some(&c) = row.get(i) {
+            i += step;
             self.add(hsv(c));
         }
     }
 
     /// Sample standard deviation of channel `c`, Q16.16 (floor of the exact root).
     fn std(&self, c: usize) -> i32 {
-        let n = u128::from(self.n);
+        // Every pixel added counts once in each histogram.
+        let n: u128 = self.hist[0].iter().map(|&k| u128::from(k)).sum();
         if n < 2 {
             return 0;
         }
