@@ -498,12 +498,35 @@ fn q16(num: u64, den: u64) -> i32 {
     (v / u128::from(den)).min(i32::MAX as u128) as i32
 }
 
+/// Features 3-13 of `p` (exact edge sums and geometry), written into `f`.
+fn exact_and_geometry(maps: &FeatureMaps<'_>, p: &Proposal, f: &mut [i32; PROPOSAL_FEATURES]) {
+    let r = p.rect();
+    let (fw, fh) = (maps.width as u64, maps.height as u64);
+    // Exact sums.
+    let c = central_rect(r);
+    let (cs, cn) = maps.edge_sums(c);
+    // Edge sums are in Q0.16 units already: the mean is their plain quotient.
+    f[3] = div_round(cs, c.area()) as i32;
+    f[4] = q16(cn, c.area());
+    let (ws, wn) = maps.edge_sums(r);
+    f[5] = div_round(ws, r.area()) as i32;
+    f[6] = q16(wn, r.area());
+
+    // Geometry.
+    f[7] = q16(r.area(), fw * fh);
+    f[8] = q16(u64::from(r.w), u64::from(r.h));
+    f[9] = p.score.min(i32::MAX as u32) as i32;
+    f[10] = q16(2 * u64::from(r.x) + u64::from(r.w), 2 * fw);
+    f[11] = q16(2 * u64::from(r.y) + u64::from(r.h), 2 * fh);
+    f[12] = q16(u64::from(r.w), fw);
+    f[13] = q16(u64::from(r.h), fh);
+}
+
 /// The features of one box, which must lie inside the frame and be non-empty.
 fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES] {
     let r = p.rect();
     let (bw, bh) = (r.w as usize, r.h as usize);
     let (bx, by) = (r.x as usize, r.y as usize);
-    let (fw, fh) = (maps.width as u64, maps.height as u64);
     let mut f = [0i32; PROPOSAL_FEATURES];
 
     // Sampled edge statistics and box colour. The mode is tracked as counts grow: the level
@@ -542,24 +565,7 @@ fn box_features(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES
         f[2] = q16(u64::from(mode_count), u64::from(nonzero));
     }
 
-    // Exact sums.
-    let c = central_rect(r);
-    let (cs, cn) = maps.edge_sums(c);
-    // Edge sums are in Q0.16 units already: the mean is their plain quotient.
-    f[3] = div_round(cs, c.area()) as i32;
-    f[4] = q16(cn, c.area());
-    let (ws, wn) = maps.edge_sums(r);
-    f[5] = div_round(ws, r.area()) as i32;
-    f[6] = q16(wn, r.area());
-
-    // Geometry.
-    f[7] = q16(r.area(), fw * fh);
-    f[8] = q16(u64::from(r.w), u64::from(r.h));
-    f[9] = p.score.min(i32::MAX as u32) as i32;
-    f[10] = q16(2 * u64::from(r.x) + u64::from(r.w), 2 * fw);
-    f[11] = q16(2 * u64::from(r.y) + u64::from(r.h), 2 * fh);
-    f[12] = q16(u64::from(r.w), fw);
-    f[13] = q16(u64::from(r.h), fh);
+    exact_and_geometry(maps, p, &mut f);
 
     // Colour spread and contrast against the ring.
     for ch in 0..3 {
@@ -650,7 +656,6 @@ mod tests {
     fn box_features_plain(maps: &FeatureMaps<'_>, p: &Proposal) -> [i32; PROPOSAL_FEATURES] {
         let r = p.rect();
         let (bw, bh) = (r.w as usize, r.h as usize);
-        let (fw, fh) = (maps.width as u64, maps.height as u64);
         let mut f = [0i32; PROPOSAL_FEATURES];
 
         // Sampled edge statistics and box colour.
@@ -687,24 +692,7 @@ mod tests {
             f[2] = q16(u64::from(levels[mode]), u64::from(nonzero));
         }
 
-        // Exact sums.
-        let c = central_rect(r);
-        let (cs, cn) = maps.edge_sums(c);
-        // Edge sums are in Q0.16 units already: the mean is their plain quotient.
-        f[3] = div_round(cs, c.area()) as i32;
-        f[4] = q16(cn, c.area());
-        let (ws, wn) = maps.edge_sums(r);
-        f[5] = div_round(ws, r.area()) as i32;
-        f[6] = q16(wn, r.area());
-
-        // Geometry.
-        f[7] = q16(r.area(), fw * fh);
-        f[8] = q16(u64::from(r.w), u64::from(r.h));
-        f[9] = p.score.min(i32::MAX as u32) as i32;
-        f[10] = q16(2 * u64::from(r.x) + u64::from(r.w), 2 * fw);
-        f[11] = q16(2 * u64::from(r.y) + u64::from(r.h), 2 * fh);
-        f[12] = q16(u64::from(r.w), fw);
-        f[13] = q16(u64::from(r.h), fh);
+        exact_and_geometry(maps, p, &mut f);
 
         // Colour spread and contrast against the ring.
         for ch in 0..3 {
