@@ -134,6 +134,14 @@ pub struct DetectorConfig {
     pub background_block: usize,
     /// Triangle radius, in blocks, of that coarse term (at most [`triangle::MAX_RADIUS`]).
     pub background_block_radius: usize,
+    /// Largest value (Q0.16) of the frame-wide contrast floor of the dense tie-break image:
+    /// the frame's luma contrast per block, normalised to its maximum and scaled to this. The
+    /// dense image is at least this floor everywhere, so the pixels no layer reaches (beyond
+    /// R_1 and the coarse term's spread) are still ordered instead of tied at 0. 0 = none.
+    pub contrast_ceiling: u16,
+    /// Triangle radius, in blocks of [`DetectorConfig::background_block`] pixels, of that
+    /// floor (at most [`triangle::MAX_RADIUS`]).
+    pub contrast_radius: usize,
     /// Pixels per superpixel: a layer of n pixels asks for n / this regions.
     pub superpixel_area: usize,
     /// Most superpixels per layer.
@@ -163,6 +171,13 @@ impl Default for DetectorConfig {
             // its flat interior and the road around it still get a graded level.
             background_block: 8,
             background_block_radius: 8,
+            // A sixteenth of the dense image's range (16 of the tie band's 256 levels): on 40
+            // validation frames (`tod synth --test 40 --seed 77`) the pixel metrics were the
+            // same with 0, 2048 and 4096, and FPR95 rose from 8192 on (0.501 -> 0.513 at 8192,
+            // 0.588 at 16384), where the floor outranks the layers' own weak evidence. Two
+            // blocks (16 px) carry a near obstacle's outline into its flat faces.
+            contrast_ceiling: 4096,
+            contrast_radius: 2,
             // With superpixel_area this holds a 1.6 Mpixel layer; 3/4 of it is the target.
             // 16 x 16 pixels: tiny far obstacles (10-20 px) still get their own regions.
             superpixel_area: 256,
@@ -353,7 +368,8 @@ fn background_scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
     let bw = base.w as usize;
     let (gw, gh) = background_grid(cfg, c.width, c.height);
     bytes_for::<u16>(bw * base.h as usize)
-        + 2 * bytes_for::<u16>(gw * gh)
+        + 3 * bytes_for::<u16>(gw * gh)
+        + bytes_for::<u64>(gw)
         + bytes_for::<u32>(background_tmp_len(cfg, bw, gw))
 }
 
@@ -1048,19 +1064,28 @@ fn merge_occlusion(
 }
 
 /// The dense tie-break image of the probability map ([`prob_map`], u16 Q0.16, frame size):
-/// the mean of two maps, each normalised to its maximum: the fused edge sum over R_1 (`acc`,
-/// Q2.14 over `base`, 0 outside) spread by a triangle filter of
-/// [`DetectorConfig::background_radius`], and the fused sum averaged over blocks of
-/// [`DetectorConfig::background_block`] pixels, spread by a triangle filter of
-/// [`DetectorConfig::background_block_radius`] blocks and resampled bilinearly to the frame.
-/// It orders only the pixels that neither a box nor the occlusion edges reach: the coarse
-/// term reaches the flat interiors of large obstacles and the open road around them (where
-/// the forest's edges are exactly 0), so almost every pixel of R_1 and its surroundings gets
-/// its own level instead of a tie at 0, pixels amid edge structure first.
+/// the mean of two maps over R_1 (`base`), each normalised to its maximum: the fused edge sum
+/// over R_1 (`acc`, Q2.14 over `base`, 0 outside) spread by a triangle filter of
+/// [`DetectorConfig::background_radius`], and a coarse term resampled bilinearly from a grid of
+/// [`DetectorConfig::background_block`]-pixel blocks; outside R_1 the coarse term alone. On the
+/// grid the coarse term is the larger of
+/// - the fused sum's block means spread by a triangle filter of
+///   [`DetectorConfig::background_block_radius`] blocks, normalised, and
+/// - the frame's contrast floor: the block means of the luma contrast of `rgb` (the whole
+///   frame; see [`block_contrast`]) spread by [`DetectorConfig::contrast_radius`] blocks,
+///   normalised and scaled to [`DetectorConfig::contrast_ceiling`].
+///
+/// It orders only the pixels that neither a box nor the occlusion edges reach: the fused
+/// terms reach the flat interiors of large obstacles and the open road around them (where
+/// the forest's edges are exactly 0), pixels amid edge structure first; the contrast floor
+/// orders the rest of the frame, which no layer covers, by how much structure it holds, so
+/// no large part of the frame is tied at 0.
+#[allow(clippy::too_many_arguments)]
 fn dense_map(
     cfg: &DetectorConfig,
     base: Rect,
     acc: &[u16],
+    rgb: ImageView<'_, [u8; 3]>,
     (w, h): (usize, usize),
     stage: &mut [u8],
     out: &mut [u16],
@@ -1071,29 +1096,102 @@ fn dense_map(
         .get_mut(..w * h)
         .ok_or(Error::BufferTooSmall { needed: w * h, got })?;
     out.fill(0);
-    if bw * bh == 0 {
-        return Ok(());
-    }
     let (gw, gh) = background_grid(cfg, w, h);
     let mut arena = Arena::new(stage);
     let fine: &mut [u16] = arena.take(bw * bh)?;
     let grid: &mut [u16] = arena.take(gw * gh)?;
     let spread: &mut [u16] = arena.take(gw * gh)?;
+    let floor: &mut [u16] = arena.take(gw * gh)?;
+    let sums: &mut [u64] = arena.take(gw)?;
     let tmp: &mut [u32] = arena.take(background_tmp_len(cfg, bw, gw))?;
-    let sum = ImageView::new(acc.get(..bw * bh).ok_or(Error::RectOutOfBounds)?, bw, bh)?;
-    triangle::smooth(sum, cfg.background_radius, tmp, fine)?;
-    fusion::normalise_max(fine);
-    block_mean(sum, base, cfg.background_block, gw, gh, grid)?;
-    let g = ImageView::new(&*grid, gw, gh)?;
-    triangle::smooth(g, cfg.background_block_radius, tmp, spread)?;
-    fusion::normalise_max(spread);
+    if cfg.contrast_ceiling > 0 {
+        block_contrast(rgb, cfg.background_block, gw, gh, sums, grid)?;
+        let g = ImageView::new(&*grid, gw, gh)?;
+        triangle::smooth(g, cfg.contrast_radius, tmp, floor)?;
+        fusion::normalise_max(floor);
+        let top = u32::from(cfg.contrast_ceiling);
+        for v in floor.iter_mut() {
+            // v ≤ 65535, so the value is at most the ceiling.
+            *v = (u32::from(*v) * top / 65535) as u16;
+        }
+    }
+    if bw * bh > 0 {
+        let sum = ImageView::new(acc.get(..bw * bh).ok_or(Error::RectOutOfBounds)?, bw, bh)?;
+        triangle::smooth(sum, cfg.background_radius, tmp, fine)?;
+        fusion::normalise_max(fine);
+        block_mean(sum, base, cfg.background_block, gw, gh, grid)?;
+        let g = ImageView::new(&*grid, gw, gh)?;
+        triangle::smooth(g, cfg.background_block_radius, tmp, spread)?;
+        fusion::normalise_max(spread);
+    }
+    for (s, &f) in spread.iter_mut().zip(&*floor) {
+        *s = (*s).max(f);
+    }
     resize(ImageView::new(&*spread, gw, gh)?, w, h, out)?;
     let (x0, y0) = (base.x as usize, base.y as usize);
-    for (y, frow) in fine.chunks_exact(bw).enumerate() {
+    for (y, frow) in fine.chunks_exact(bw.max(1)).take(bh).enumerate() {
         let at = (y0 + y) * w + x0;
         let row = out.get_mut(at..at + bw).ok_or(Error::RectOutOfBounds)?;
         for (o, &f) in row.iter_mut().zip(frow) {
             *o = ((u32::from(*o) + u32::from(f) + 1) >> 1) as u16;
+        }
+    }
+    Ok(())
+}
+
+/// Luma contrast of `rgb` per block of the `gw` x `gh` grid of [`dense_map`], into `grid`
+/// (u16, 32 × the mean per pixel): with luma `Y = R + 2G + B` (0..=1020), a pixel adds
+/// `|Y(x + 1, y) − Y(x, y)| + |Y(x, y + 1) − Y(x, y)|`, each term only where the neighbour
+/// is in the frame, and a block divides its sum by `block²` (also a partial block at the
+/// frame's right or bottom edge, as [`block_mean`]). A pixel adds at most 2040, so the value
+/// is at most 65280. `sums`: `gw` accumulators.
+fn block_contrast(
+    rgb: ImageView<'_, [u8; 3]>,
+    block: usize,
+    gw: usize,
+    gh: usize,
+    sums: &mut [u64],
+    grid: &mut [u16],
+) -> Result<(), Error> {
+    let b = block.max(1);
+    let n = (b * b) as u64;
+    let got = grid.len();
+    let grid = grid.get_mut(..gw * gh).ok_or(Error::BufferTooSmall {
+        needed: gw * gh,
+        got,
+    })?;
+    let got = sums.len();
+    let sums = sums
+        .get_mut(..gw)
+        .ok_or(Error::BufferTooSmall { needed: gw, got })?;
+    let luma = |p: &[u8; 3]| i32::from(p[0]) + 2 * i32::from(p[1]) + i32::from(p[2]);
+    for (gy, grow) in grid.chunks_exact_mut(gw.max(1)).enumerate() {
+        sums.fill(0);
+        for y in gy * b..(gy + 1) * b {
+            let Some(row) = rgb.row(y) else { break };
+            // At the bottom row the row itself stands for the one below: no vertical term.
+            let below = rgb.row(y + 1).unwrap_or(row);
+            for (gx, s) in sums.iter_mut().enumerate() {
+                let x0 = gx * b;
+                let x1 = (x0 + b).min(row.len());
+                let (Some(cur), Some(down)) = (row.get(x0..x1), below.get(x0..x1)) else {
+                    continue;
+                };
+                // The right neighbours; one fewer in the frame's last block.
+                let right = row.get(x0 + 1..(x1 + 1).min(row.len())).unwrap_or(&[]);
+                let mut t = 0u32;
+                for (i, (p, d)) in cur.iter().zip(down).enumerate() {
+                    let v = luma(p);
+                    t += (luma(d) - v).unsigned_abs();
+                    if let Some(r) = right.get(i) {
+                        t += (luma(r) - v).unsigned_abs();
+                    }
+                }
+                *s += u64::from(t);
+            }
+        }
+        for (g, &s) in grow.iter_mut().zip(&*sums) {
+            *g = (s * 32 / n).min(65535) as u16;
         }
     }
     Ok(())
@@ -1109,6 +1207,7 @@ fn background_grid(cfg: &DetectorConfig, w: usize, h: usize) -> (usize, usize) {
 fn background_tmp_len(cfg: &DetectorConfig, bw: usize, gw: usize) -> usize {
     triangle::scratch_len(bw, cfg.background_radius)
         .max(triangle::scratch_len(gw, cfg.background_block_radius))
+        .max(triangle::scratch_len(gw, cfg.contrast_radius))
 }
 
 /// Mean of `sum` (over `base`, frame pixels) in each `block` x `block` cell of the frame's
@@ -1359,7 +1458,7 @@ pub fn detect(
         fusion::normalise_max(background);
     }
     // The frame occlusion map has been read: its memory takes the dense tie-break image.
-    dense_map(cfg, base, run.acc, (w, h), &mut *rest, full)?;
+    dense_map(cfg, base, run.acc, rgb, (w, h), &mut *rest, full)?;
     prob_map::probability_map(
         &cfg.prob,
         &ranked[..strong],
@@ -1432,5 +1531,95 @@ mod tests {
             let c = PipelineConfig::new(200, 100, camera, FusionMode::FarToNear, &layers).unwrap();
             assert_eq!(shared_layer(&c), want, "{shifts:?}");
         }
+    }
+
+    /// A frame of pseudo-random colours (a small linear congruential sequence).
+    fn noise_frame(w: usize, h: usize, seed: u32) -> std::vec::Vec<[u8; 3]> {
+        let mut x = seed;
+        (0..w * h)
+            .map(|_| {
+                x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                let b = x.to_le_bytes();
+                [b[1], b[2], b[3]]
+            })
+            .collect()
+    }
+
+    /// The block contrast against the formula pixel by pixel, on sizes that leave partial
+    /// blocks, blocks of 1 and a block larger than the frame.
+    #[test]
+    fn block_contrast_is_the_mean_luma_contrast_per_block() {
+        for (w, h, b) in [(37, 23, 8), (16, 16, 8), (5, 9, 1), (7, 3, 16), (1, 1, 4)] {
+            let frame = noise_frame(w, h, (w * 31 + h + b) as u32);
+            let rgb = ImageView::new(&frame, w, h).unwrap();
+            let (gw, gh) = (w.div_ceil(b), h.div_ceil(b));
+            let y = |x: usize, yy: usize| {
+                let p = frame[yy * w + x];
+                i64::from(p[0]) + 2 * i64::from(p[1]) + i64::from(p[2])
+            };
+            let mut want = vec![0i64; gw * gh];
+            for yy in 0..h {
+                for x in 0..w {
+                    let mut t = 0;
+                    if x + 1 < w {
+                        t += (y(x + 1, yy) - y(x, yy)).abs();
+                    }
+                    if yy + 1 < h {
+                        t += (y(x, yy + 1) - y(x, yy)).abs();
+                    }
+                    want[(yy / b) * gw + x / b] += t;
+                }
+            }
+            let mut sums = vec![0u64; gw];
+            let mut grid = vec![0u16; gw * gh];
+            block_contrast(rgb, b, gw, gh, &mut sums, &mut grid).unwrap();
+            let want: std::vec::Vec<u16> = want
+                .iter()
+                .map(|&t| (t * 32 / (b * b) as i64) as u16)
+                .collect();
+            assert_eq!(grid, want, "{w}x{h} block {b}");
+            assert!(block_contrast(rgb, b, gw, gh, &mut sums[..gw - 1], &mut grid).is_err());
+            assert!(block_contrast(rgb, b, gw, gh, &mut sums, &mut grid[..gw * gh - 1]).is_err());
+        }
+    }
+
+    /// With the contrast floor, a textured frame has no pixel at 0 in the dense image, also
+    /// far from R_1 and with no fused edges at all; without it, everything beyond the coarse
+    /// term's reach stays 0.
+    #[test]
+    fn the_contrast_floor_reaches_the_whole_frame() {
+        let (w, h) = (160, 96);
+        let frame = noise_frame(w, h, 7);
+        let rgb = ImageView::new(&frame, w, h).unwrap();
+        let base = Rect::new(8, 40, 40, 24);
+        let mut acc = vec![0u16; 40 * 24];
+        acc[12 * 40 + 20] = 30000;
+        let mut stage = vec![0u8; 1 << 20];
+        let mut out = vec![0u16; w * h];
+        let cfg = DetectorConfig::default();
+        dense_map(&cfg, base, &acc, rgb, (w, h), &mut stage, &mut out).unwrap();
+        assert!(out.iter().all(|&v| v > 0));
+        // Near the edge the layers' term is above the floor's ceiling; far away the floor.
+        assert!(out[52 * w + 28] > cfg.contrast_ceiling);
+        assert!(out[90 * w + 150] <= cfg.contrast_ceiling);
+        let none = DetectorConfig {
+            contrast_ceiling: 0,
+            ..cfg
+        };
+        dense_map(&none, base, &acc, rgb, (w, h), &mut stage, &mut out).unwrap();
+        assert_eq!(out[90 * w + 150], 0);
+        assert!(out[52 * w + 28] > 0);
+        // No R_1 at all: the floor alone.
+        dense_map(
+            &cfg,
+            Rect::default(),
+            &[],
+            rgb,
+            (w, h),
+            &mut stage,
+            &mut out,
+        )
+        .unwrap();
+        assert!(out.iter().all(|&v| v > 0 && v <= cfg.contrast_ceiling));
     }
 }

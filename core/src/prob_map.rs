@@ -17,8 +17,10 @@
 //!   the other kept boxes (the lower half) covering the pixel, over its maximum, and (b) the
 //!   caller's background image (u16 Q0.16, e.g. the triangle-smoothed occlusion edge map)
 //!   when one is given, and `T` = [`ProbConfig::tie_band`];
-//! - **tie-break** pixels, with no evidence (`b = 0`): `P = (T − 1) · d` with `d` the
-//!   caller's dense image (u16 Q0.16, e.g. edge density at a coarse scale), or 0 without one.
+//! - **tie-break** pixels, with no evidence (`b = 0`): `P = 1 + (T − 2) · d` (in LSB, `d`
+//!   as a fraction) when the caller's dense image (u16 Q0.16, e.g. edge density at a coarse
+//!   scale) is `d > 0` there, so that every such pixel is above 0; `P = 0` where `d = 0` or
+//!   without a dense image (and for `T ≤ 1`).
 //!
 //! So every in-box value is at least `F`, every background value in `[T, F)` and every
 //! tie-break value below `T` (rounding never crosses: see the code): the dense image only
@@ -346,11 +348,16 @@ pub fn probability_map(
                     // b ≤ 2^32, so T + (F − 1 − T) · b / 2^32 ≤ F − 1 (floor).
                     (tie + (((f - 1 - tie) * b) >> 32)) as u16
                 } else {
-                    // d ≤ 65535, so (T − 1) · d / 65535 ≤ T − 1 (floor); 0 when T = 0.
+                    // 0 < d ≤ 65535, so 1 + (T − 2) · d / 65535 ≤ T − 1 (floor): every
+                    // pixel with a dense value gets a level above 0. 0 when T ≤ 1.
                     let d = dense_row
                         .and_then(|r| r.get(x))
                         .map_or(0, |&d| u64::from(d));
-                    (tie.saturating_sub(1) * d / 65535) as u16
+                    if d > 0 && tie > 1 {
+                        (1 + (tie - 2) * d / 65535) as u16
+                    } else {
+                        0
+                    }
                 }
             };
         }
@@ -595,9 +602,59 @@ mod tests {
         assert_eq!(out[5], t + 1919);
         // The lower box with the background at 0: b = (1 + 0) / 2 as well.
         assert_eq!(out[2 * w + 3], t + 1919);
-        // No evidence: (T - 1) * d / 65535, floor, increasing with d and below T.
-        assert_eq!(out[2], (255 * 6000 / 65535) as u16);
-        assert_eq!(out[2 * w + 5], (255 * 51000 / 65535) as u16);
+        // No evidence: 1 + (T - 2) * d / 65535, floor, increasing with d and below T; 0 only
+        // where d = 0 (pixel 0 is in the box; the smallest dense value here is 3000).
+        assert_eq!(out[2], 1 + (254 * 6000 / 65535) as u16);
+        assert_eq!(out[2 * w + 5], 1 + (254 * 51000 / 65535) as u16);
+        let mut one = dense.clone();
+        one[2] = 1;
+        one[3] = 0;
+        let ov = ImageView::new(&one, w, h).unwrap();
+        probability_map(
+            &c,
+            &ranked,
+            Some(bgv),
+            Some(ov),
+            w,
+            h,
+            &mut scratch,
+            &mut out,
+        )
+        .unwrap();
+        assert_eq!(
+            (out[2], out[3]),
+            (1, 0),
+            "the smallest dense value is above 0"
+        );
+        let full = vec![65535u16; w * h];
+        let fv = ImageView::new(&full, w, h).unwrap();
+        probability_map(
+            &c,
+            &ranked,
+            Some(bgv),
+            Some(fv),
+            w,
+            h,
+            &mut scratch,
+            &mut out,
+        )
+        .unwrap();
+        assert_eq!(
+            out[2],
+            t - 1,
+            "the largest dense value is just below the tie band"
+        );
+        probability_map(
+            &c,
+            &ranked,
+            Some(bgv),
+            Some(dv),
+            w,
+            h,
+            &mut scratch,
+            &mut out,
+        )
+        .unwrap();
         for (i, &v) in out.iter().enumerate() {
             let (x, y) = (i % w, i / w);
             let in_box = x < 2 && y < 2;

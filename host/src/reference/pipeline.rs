@@ -301,55 +301,106 @@ pub fn background(frame_occ: &[f64], w: usize, h: usize, radius: usize) -> Vec<f
     b
 }
 
-/// The probability map's dense tie-break image, as the core's: the mean of two maps, each
-/// divided by its maximum: the fusion sum over its base rectangle (`base`, `fused`: real
-/// units, 0 outside) smoothed by the triangle filter of `cfg.background_radius` (border
-/// replicated), and the sum averaged over blocks of `cfg.background_block` frame pixels,
-/// smoothed by the triangle filter of `cfg.background_block_radius` blocks and resampled
-/// bilinearly to the `w` x `h` frame.
-pub fn dense(cfg: &DetectorConfig, w: usize, h: usize, base: Rect, fused: &[f64]) -> Vec<f64> {
+/// The probability map's dense tie-break image, as the core's (`tod_core::detector`'s
+/// `dense_map`): over the base rectangle (`base`, `fused`: the fusion sum in real units, 0
+/// outside) the mean of the sum smoothed by the triangle filter of `cfg.background_radius`
+/// (border replicated) and divided by its maximum, and a coarse term; elsewhere the coarse
+/// term alone. The coarse term is resampled bilinearly to the `w` x `h` frame from a grid of
+/// `cfg.background_block`-pixel blocks, where it is the larger of the sum's block means
+/// smoothed by `cfg.background_block_radius` blocks over their maximum, and the contrast
+/// floor: the block means of the luma contrast of `rgb` ([`block_contrast`]) smoothed by
+/// `cfg.contrast_radius` blocks, over their maximum, times `cfg.contrast_ceiling`.
+pub fn dense(
+    cfg: &DetectorConfig,
+    w: usize,
+    h: usize,
+    base: Rect,
+    fused: &[f64],
+    rgb: &[[u8; 3]],
+) -> Vec<f64> {
     let (bw, bh) = (base.w as usize, base.h as usize);
-    if bw * bh == 0 {
-        return vec![0.0; w * h];
-    }
-    let mut fine = triangle(fused, bw, bh, cfg.background_radius);
-    normalise_max(&mut fine);
     let blk = cfg.background_block.max(1);
     let (gw, gh) = (w.div_ceil(blk), h.div_ceil(blk));
-    let mut grid = vec![0.0; gw * gh];
-    for (gy, row) in grid.chunks_exact_mut(gw).enumerate() {
-        for (gx, g) in row.iter_mut().enumerate() {
-            let (ys, xs) = (gy * blk..(gy + 1) * blk, gx * blk..(gx + 1) * blk);
-            let mut total = 0.0;
-            for y in ys {
-                for x in xs.clone() {
-                    let (bx, by) = (
-                        x.wrapping_sub(base.x as usize),
-                        y.wrapping_sub(base.y as usize),
-                    );
-                    if bx < bw && by < bh {
-                        total += fused[by * bw + bx];
+    let mut floor = vec![0.0; gw * gh];
+    if cfg.contrast_ceiling > 0 {
+        let contrast = block_contrast(rgb, w, h, blk);
+        floor = triangle(&contrast, gw, gh, cfg.contrast_radius);
+        normalise_max(&mut floor);
+        let top = f64::from(cfg.contrast_ceiling) / 65535.0;
+        floor.iter_mut().for_each(|v| *v *= top);
+    }
+    let mut spread = vec![0.0; gw * gh];
+    let mut fine = Vec::new();
+    if bw * bh > 0 {
+        fine = triangle(fused, bw, bh, cfg.background_radius);
+        normalise_max(&mut fine);
+        let mut grid = vec![0.0; gw * gh];
+        for (gy, row) in grid.chunks_exact_mut(gw).enumerate() {
+            for (gx, g) in row.iter_mut().enumerate() {
+                let (ys, xs) = (gy * blk..(gy + 1) * blk, gx * blk..(gx + 1) * blk);
+                let mut total = 0.0;
+                for y in ys {
+                    for x in xs.clone() {
+                        let (bx, by) = (
+                            x.wrapping_sub(base.x as usize),
+                            y.wrapping_sub(base.y as usize),
+                        );
+                        if bx < bw && by < bh {
+                            total += fused[by * bw + bx];
+                        }
                     }
                 }
+                *g = total / (blk * blk) as f64;
             }
-            *g = total / (blk * blk) as f64;
         }
+        spread = triangle(&grid, gw, gh, cfg.background_block_radius);
+        normalise_max(&mut spread);
     }
-    let mut spread = triangle(&grid, gw, gh, cfg.background_block_radius);
-    normalise_max(&mut spread);
+    for (s, &f) in spread.iter_mut().zip(&floor) {
+        *s = s.max(f);
+    }
     let grid = Plane {
         w: gw,
         h: gh,
         v: spread,
     };
     let mut d = edges::resize(&grid, w, h).v;
-    for (y, row) in fine.chunks_exact(bw).enumerate() {
+    for (y, row) in fine.chunks_exact(bw.max(1)).enumerate() {
         let at = (base.y as usize + y) * w + base.x as usize;
         for (c, &v) in d[at..at + bw].iter_mut().zip(row) {
             *c = (*c + v) / 2.0;
         }
     }
     d
+}
+
+/// The luma contrast per block of `blk` x `blk` frame pixels (a `w.div_ceil(blk)` x
+/// `h.div_ceil(blk)` grid), in the core's units (32 × the mean per pixel): with
+/// `Y = R + 2G + B`, each pixel adds `|Y(x + 1, y) − Y(x, y)| + |Y(x, y + 1) − Y(x, y)|`,
+/// each term only where the neighbour is in the frame, and every block divides by `blk²`.
+pub fn block_contrast(rgb: &[[u8; 3]], w: usize, h: usize, blk: usize) -> Vec<f64> {
+    let (gw, gh) = (w.div_ceil(blk), h.div_ceil(blk));
+    let luma = |x: usize, y: usize| {
+        let p = rgb[y * w + x];
+        f64::from(p[0]) + 2.0 * f64::from(p[1]) + f64::from(p[2])
+    };
+    let mut grid = vec![0.0; gw * gh];
+    for y in 0..h {
+        for x in 0..w {
+            let v = luma(x, y);
+            let mut t = 0.0;
+            if x + 1 < w {
+                t += (luma(x + 1, y) - v).abs();
+            }
+            if y + 1 < h {
+                t += (luma(x, y + 1) - v).abs();
+            }
+            grid[(y / blk) * gw + x / blk] += t;
+        }
+    }
+    let n = (blk * blk) as f64;
+    grid.iter_mut().for_each(|g| *g = *g * 32.0 / n);
+    grid
 }
 
 /// Ranks every box (score above 0, NMS, at most `max_kept`) and returns the ranked boxes, how
@@ -668,7 +719,7 @@ pub fn detect_float_with(
     let params = prob_params(cfg);
     let (ranked, strong, detection_overflow) = rank_all(&params, &boxes, &scores);
     let background = background(&run.frame_occ, w, h, cfg.background_radius);
-    let dense = dense(cfg, w, h, run.fusion.base(), run.fusion.sum());
+    let dense = dense(cfg, w, h, run.fusion.base(), run.fusion.sum(), &px);
     let prob = prob_map::probability_map(
         &params,
         &ranked[..strong],

@@ -3,7 +3,8 @@
 //! The same steps in f64: scores in [0, 1], keep score > `min_score`, sort by descending score
 //! (ties: earlier box first), greedy NMS dropping IoU ≥ `nms_iou`, at most `max_kept`; then
 //! `P = c + (1 − c) · S / S_max` on pixels covered by the top half, `P = t + (c − t) · b`
-//! elsewhere when `b > 0` and `P = t · d` when `b = 0`, with `c` the background ceiling, `t`
+//! elsewhere when `b > 0` and `P = λ + (t − 2λ) · d` when `b = 0` and `d > 0` (0 when
+//! `d = 0`; λ = 1/65535, the core's one level above 0), with `c` the background ceiling, `t`
 //! the tie band, `b` the mean of the lower-half coverage over its maximum and the optional
 //! background image, and `d` the optional dense image (as in the core, without its one-LSB
 //! margins).
@@ -131,7 +132,14 @@ pub fn probability_map(
                 if b > 0.0 {
                     p.tie + (p.ceiling - p.tie) * b
                 } else {
-                    p.tie * dense.map_or(0.0, |d| d[i])
+                    // One LSB above 0 for any dense value, as the core's.
+                    let d = dense.map_or(0.0, |d| d[i]);
+                    let lsb = 1.0 / 65535.0;
+                    if d > 0.0 && p.tie > lsb {
+                        lsb + (p.tie - 2.0 * lsb) * d
+                    } else {
+                        0.0
+                    }
                 }
             }
         })
