@@ -370,6 +370,7 @@ fn background_scratch_len(models: &Models<'_>, cfg: &DetectorConfig) -> usize {
     bytes_for::<u16>(bw * base.h as usize)
         + 3 * bytes_for::<u16>(gw * gh)
         + bytes_for::<u64>(gw)
+        + bytes_for::<u16>(CONTRAST_ROWS * c.width)
         + bytes_for::<u32>(background_tmp_len(cfg, bw, gw))
 }
 
@@ -1103,9 +1104,10 @@ fn dense_map(
     let spread: &mut [u16] = arena.take(gw * gh)?;
     let floor: &mut [u16] = arena.take(gw * gh)?;
     let sums: &mut [u64] = arena.take(gw)?;
+    let rows: &mut [u16] = arena.take(CONTRAST_ROWS * w)?;
     let tmp: &mut [u32] = arena.take(background_tmp_len(cfg, bw, gw))?;
     if cfg.contrast_ceiling > 0 {
-        block_contrast(rgb, cfg.background_block, gw, gh, sums, grid)?;
+        block_contrast(rgb, cfg.background_block, gw, gh, sums, rows, grid)?;
         let g = ImageView::new(&*grid, gw, gh)?;
         triangle::smooth(g, cfg.contrast_radius, tmp, floor)?;
         fusion::normalise_max(floor);
@@ -1144,15 +1146,18 @@ fn dense_map(
 /// `|Y(x + 1, y) − Y(x, y)| + |Y(x, y + 1) − Y(x, y)|`, each term only where the neighbour
 /// is in the frame, and a block divides its sum by `block²` (also a partial block at the
 /// frame's right or bottom edge, as [`block_mean`]). A pixel adds at most 2040, so the value
-/// is at most 65280. `sums`: `gw` accumulators.
+/// is at most 65280. `sums`: `gw` accumulators; `rows`: [`CONTRAST_ROWS`] rows of the frame's
+/// width (two rows of luma and one of per-pixel contrast).
 fn block_contrast(
     rgb: ImageView<'_, [u8; 3]>,
     block: usize,
     gw: usize,
     gh: usize,
     sums: &mut [u64],
+    rows: &mut [u16],
     grid: &mut [u16],
 ) -> Result<(), Error> {
+    let (w, h) = (rgb.width(), rgb.height());
     let b = block.max(1);
     let n = (b * b) as u64;
     let got = grid.len();
@@ -1164,31 +1169,47 @@ fn block_contrast(
     let sums = sums
         .get_mut(..gw)
         .ok_or(Error::BufferTooSmall { needed: gw, got })?;
-    let luma = |p: &[u8; 3]| i32::from(p[0]) + 2 * i32::from(p[1]) + i32::from(p[2]);
+    let got = rows.len();
+    let rows = rows
+        .get_mut(..CONTRAST_ROWS * w)
+        .ok_or(Error::BufferTooSmall {
+            needed: CONTRAST_ROWS * w,
+            got,
+        })?;
+    let (mut cur, rest) = rows.split_at_mut(w);
+    let (mut next, t) = rest.split_at_mut(w);
+    let luma = |src: &[[u8; 3]], dst: &mut [u16]| {
+        for (d, p) in dst.iter_mut().zip(src) {
+            *d = u16::from(p[0]) + 2 * u16::from(p[1]) + u16::from(p[2]);
+        }
+    };
+    let diff = |a: u16, c: u16| a.max(c) - a.min(c);
+    if let Some(first) = rgb.row(0) {
+        luma(first, cur);
+    }
+    let mut y = 0;
     for (gy, grow) in grid.chunks_exact_mut(gw.max(1)).enumerate() {
         sums.fill(0);
-        for y in gy * b..(gy + 1) * b {
-            let Some(row) = rgb.row(y) else { break };
-            // At the bottom row the row itself stands for the one below: no vertical term.
-            let below = rgb.row(y + 1).unwrap_or(row);
-            for (gx, s) in sums.iter_mut().enumerate() {
-                let x0 = gx * b;
-                let x1 = (x0 + b).min(row.len());
-                let (Some(cur), Some(down)) = (row.get(x0..x1), below.get(x0..x1)) else {
-                    continue;
-                };
-                // The right neighbours; one fewer in the frame's last block.
-                let right = row.get(x0 + 1..(x1 + 1).min(row.len())).unwrap_or(&[]);
-                let mut t = 0u32;
-                for (i, (p, d)) in cur.iter().zip(down).enumerate() {
-                    let v = luma(p);
-                    t += (luma(d) - v).unsigned_abs();
-                    if let Some(r) = right.get(i) {
-                        t += (luma(r) - v).unsigned_abs();
+        while y < ((gy + 1) * b).min(h) {
+            // The vertical term (0 on the bottom row, where the row stands for the one
+            // below), then the horizontal one; each at most 1020.
+            match rgb.row(y + 1) {
+                Some(below) => {
+                    luma(below, next);
+                    for ((o, &c), &d) in t.iter_mut().zip(&*cur).zip(&*next) {
+                        *o = diff(c, d);
                     }
                 }
-                *s += u64::from(t);
+                None => t.fill(0),
             }
+            for ((o, &c), &r) in t.iter_mut().zip(&*cur).zip(cur.get(1..).unwrap_or(&[])) {
+                *o += diff(c, r);
+            }
+            for (s, chunk) in sums.iter_mut().zip(t.chunks(b)) {
+                *s += chunk.iter().map(|&v| u64::from(v)).sum::<u64>();
+            }
+            core::mem::swap(&mut cur, &mut next);
+            y += 1;
         }
         for (g, &s) in grow.iter_mut().zip(&*sums) {
             *g = (s * 32 / n).min(65535) as u16;
@@ -1196,6 +1217,9 @@ fn block_contrast(
     }
     Ok(())
 }
+
+/// Rows of the frame's width that [`block_contrast`] needs.
+const CONTRAST_ROWS: usize = 3;
 
 /// The block grid of [`dense_map`] over a `w` x `h` frame.
 fn background_grid(cfg: &DetectorConfig, w: usize, h: usize) -> (usize, usize) {
@@ -1571,15 +1595,19 @@ mod tests {
                 }
             }
             let mut sums = vec![0u64; gw];
+            let mut rows = vec![0u16; CONTRAST_ROWS * w];
             let mut grid = vec![0u16; gw * gh];
-            block_contrast(rgb, b, gw, gh, &mut sums, &mut grid).unwrap();
+            block_contrast(rgb, b, gw, gh, &mut sums, &mut rows, &mut grid).unwrap();
             let want: std::vec::Vec<u16> = want
                 .iter()
                 .map(|&t| (t * 32 / (b * b) as i64) as u16)
                 .collect();
             assert_eq!(grid, want, "{w}x{h} block {b}");
-            assert!(block_contrast(rgb, b, gw, gh, &mut sums[..gw - 1], &mut grid).is_err());
-            assert!(block_contrast(rgb, b, gw, gh, &mut sums, &mut grid[..gw * gh - 1]).is_err());
+            let r = &mut rows;
+            assert!(block_contrast(rgb, b, gw, gh, &mut sums[..gw - 1], r, &mut grid).is_err());
+            assert!(block_contrast(rgb, b, gw, gh, &mut sums, &mut r[1..], &mut grid).is_err());
+            let g = &mut grid[..gw * gh - 1];
+            assert!(block_contrast(rgb, b, gw, gh, &mut sums, r, g).is_err());
         }
     }
 
