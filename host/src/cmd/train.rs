@@ -58,11 +58,17 @@ pub struct Args {
     /// instead of every size its region's rows admit: fewer windows, far less search time.
     #[arg(long)]
     pub layer_prior: bool,
+    /// The nearest region R_1 also covers the training frames' drivable area (free-space
+    /// label) from its top row down, not only the training obstacles: an obstacle can stand
+    /// anywhere on the road, also where no training obstacle stood. Farther regions are
+    /// unchanged.
+    #[arg(long)]
+    pub near_road: bool,
     /// Copy the frame size, camera, layers (regions, scales), fusion, flags and size prior of
     /// this bundle instead of learning them; only the occlusion classifier and the regressor
     /// are trained on --dataset. Keeps a deployed bundle's speed and memory while training
     /// on other or more frames. The dataset's frames must be the bundle's size.
-    #[arg(long, conflicts_with_all = ["layers", "shifts", "fusion", "plain_edges", "ucm", "ucm_affinity", "layer_prior"])]
+    #[arg(long, conflicts_with_all = ["layers", "shifts", "fusion", "plain_edges", "ucm", "ucm_affinity", "layer_prior", "near_road"])]
     pub geometry: Option<PathBuf>,
     /// Trees of the regression forest.
     #[arg(long)]
@@ -98,6 +104,7 @@ pub fn run(args: Args) -> Result<()> {
         ucm_contours: args.ucm,
         ucm_affinity: args.ucm_affinity,
         layer_prior: args.layer_prior,
+        near_road: args.near_road,
         geometry: args.geometry.clone(),
         limit: args.limit,
         ..TrainParams::default()

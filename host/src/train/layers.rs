@@ -166,6 +166,49 @@ pub fn learn(boxes: &[Rect], width: u32, height: u32, params: &LayerParams) -> R
     })
 }
 
+/// Per row of `height`-row label maps (0 ignore, 1 free space, >= 2 obstacle), the leftmost
+/// and rightmost column (exclusive) holding free space in any of them; `None` for a row
+/// without.
+pub fn road_rows<'a>(
+    labels: impl Iterator<Item = &'a image::GrayImage>,
+    height: u32,
+) -> Vec<Option<(u32, u32)>> {
+    let mut rows: Vec<Option<(u32, u32)>> = vec![None; height as usize];
+    for map in labels {
+        let w = map.width() as usize;
+        for (row, extent) in map.as_raw().chunks_exact(w.max(1)).zip(rows.iter_mut()) {
+            let first = row.iter().position(|&l| l == 1);
+            let last = row.iter().rposition(|&l| l == 1);
+            if let (Some(a), Some(b)) = (first, last) {
+                let (a, b) = (a as u32, b as u32 + 1);
+                *extent = Some(extent.map_or((a, b), |(x0, x1)| (x0.min(a), x1.max(b))));
+            }
+        }
+    }
+    rows
+}
+
+/// `near` grown to hold the free space of `road` (from [`road_rows`]) in its rows and below
+/// them: the same top row, the columns and bottom row of the road there. Nesting stays:
+/// the region only grows.
+pub fn cover_road(near: Rect, road: &[Option<(u32, u32)>]) -> Rect {
+    let (mut x0, mut x1) = (near.x, near.right());
+    let mut y1 = near.bottom();
+    for (y, extent) in road.iter().enumerate().skip(near.y as usize) {
+        if let Some((a, b)) = *extent {
+            x0 = x0.min(a);
+            x1 = x1.max(u64::from(b));
+            y1 = y1.max(y as u64 + 1);
+        }
+    }
+    Rect::new(
+        x0,
+        near.y,
+        (x1 - u64::from(x0)) as u32,
+        (y1 - u64::from(near.y)) as u32,
+    )
+}
+
 fn dist2(a: &[f64; 2], b: &[f64; 2]) -> f64 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
 }
@@ -235,5 +278,41 @@ mod tests {
         };
         let l = learn(&boxes, 64, 64, &p).unwrap();
         assert_eq!(l.frames[0].rect, Rect::new(0, 0, 64, 64));
+    }
+
+    #[test]
+    fn the_near_region_grows_to_the_road_below_its_top() {
+        let mut a = image::GrayImage::new(10, 6);
+        let mut b = image::GrayImage::new(10, 6);
+        // Road in rows 1..6 of a (columns 3..7) and in row 4 of b (columns 1..9); an
+        // obstacle label (2) at the far right of row 5 is not road.
+        for y in 1..6 {
+            for x in 3..7 {
+                a.put_pixel(x, y, image::Luma([1]));
+            }
+        }
+        for x in 1..9 {
+            b.put_pixel(x, 4, image::Luma([1]));
+        }
+        a.put_pixel(9, 5, image::Luma([2]));
+        let rows = road_rows([&a, &b].into_iter(), 6);
+        assert_eq!(rows[0], None);
+        assert_eq!(rows[1], Some((3, 7)));
+        assert_eq!(rows[4], Some((1, 9)));
+        assert_eq!(rows[5], Some((3, 7)));
+        // From row 2 down: columns 1..9, bottom row 5.
+        assert_eq!(
+            cover_road(Rect::new(4, 2, 2, 2), &rows),
+            Rect::new(1, 2, 8, 4)
+        );
+        // Rows above the region's top do not count; a region already wider keeps its width.
+        assert_eq!(
+            cover_road(Rect::new(0, 5, 10, 1), &rows),
+            Rect::new(0, 5, 10, 1)
+        );
+        assert_eq!(
+            cover_road(Rect::new(4, 2, 2, 2), &[]),
+            Rect::new(4, 2, 2, 2)
+        );
     }
 }

@@ -65,6 +65,9 @@ pub struct TrainParams {
     /// layer regions' margin: 96 measured no better on validation frames and gave back most
     /// of the time saved, `docs/results-notes.md`).
     pub layer_prior_margin: u32,
+    /// R_1 also covers the training frames' free space from its top row down
+    /// ([`layers::cover_road`]).
+    pub near_road: bool,
     /// Which proposals become regressor samples.
     pub samples: regressor::SampleParams,
     /// Camera height in metres (the synthetic and Lost and Found rigs: 1.2 m).
@@ -96,6 +99,7 @@ impl Default for TrainParams {
             prior_bands: 3,
             layer_prior: false,
             layer_prior_margin: 48,
+            near_road: false,
             samples: regressor::SampleParams::default(),
             camera_height_m: 1.2,
             focal_px_at_2048: 2260.0,
@@ -193,12 +197,16 @@ pub fn pixels(img: &image::RgbImage) -> Vec<[u8; 3]> {
 /// configuration and both sections' bytes.
 fn learn_geometry(
     boxes: &[Rect],
+    road: &[Option<(u32, u32)>],
     w: u32,
     h: u32,
     params: &TrainParams,
 ) -> Result<(PipelineConfig, Vec<u8>, Vec<u8>)> {
     let learned = layers::learn(boxes, w, h, &params.layers)?;
     let mut frames_k = learned.frames.clone();
+    if let Some(near) = frames_k.first_mut() {
+        near.rect = layers::cover_road(near.rect, road);
+    }
     for (l, &s) in frames_k.iter_mut().zip(&params.shifts) {
         l.shift = s;
     }
@@ -311,7 +319,14 @@ pub fn train(
     }
     let (conf, conf_bytes, prior_bytes) = match &params.geometry {
         Some(g) => geometry_of(g, w, h)?,
-        None => learn_geometry(&boxes, w, h, params)?,
+        None => {
+            let road = if params.near_road {
+                layers::road_rows(gts.iter().map(|g| &g.labels), h)
+            } else {
+                Vec::new()
+            };
+            learn_geometry(&boxes, &road, w, h, params)?
+        }
     };
     let frames_k = conf.layers().to_vec();
 
