@@ -47,6 +47,10 @@
 //!    box is scored, its numerator only falls as groups are reached and their weights rise:
 //!    the search stops once the box can no longer beat its floor (`min_score`, or the score a
 //!    refinement move must beat), so only boxes that pass run the relaxation to its end.
+//!    The relaxation's weights do not depend on the order groups are taken in (they are the
+//!    best path products), so it takes them first in, first out, and each group's links are
+//!    sorted by affinity, highest first: a group's expansion ends at its first link whose
+//!    product falls below `min_affinity`.
 //! 5. *Refine* every stored candidate by coordinate descent: each side moves by ± half the
 //!    position step, then a quarter, … down to one pixel, keeping any move that raises the score.
 //!    With `tight` (default) the refined box is then shrunk by one pixel on every side (the
@@ -236,10 +240,11 @@ struct Node {
     /// The group's affinity links, `astart..aend`.
     astart: u32,
     aend: u32,
-    /// The tick of the box that last reached the group (bits 0-30) and [`QUEUED`].
-    stamp: u32,
-    /// Its weight q for that box, Q0.16.
-    q: u32,
+    /// The group's state while boxes are scored, one word read and written at once: the
+    /// tick of the box that last reached it in bits 32-63, [`QUEUED`] while it waits in that
+    /// box's queue, and its weight q for that box (Q0.16, at most 2^16) in bits 0-16
+    /// ([`WEIGHT`]).
+    state: u64,
 }
 
 // The nodes reuse the accumulators' memory: the two must agree in size and alignment.
@@ -267,8 +272,16 @@ fn lanes_ge(a: u64, b: u64) -> bool {
     ((a | LANE_TOP) - b) & LANE_TOP == LANE_TOP
 }
 
-/// The bit of [`Node::stamp`] set while the group waits in the queue.
-const QUEUED: u32 = 1 << 31;
+/// The bit of [`Node::state`] set while the group waits in the queue.
+const QUEUED: u64 = 1 << 20;
+
+/// The bits of [`Node::state`] holding the weight (at most 2^16).
+const WEIGHT: u64 = (1 << 17) - 1;
+
+/// The tick of a [`Node::state`].
+fn tick_of(state: u64) -> u32 {
+    (state >> 32) as u32
+}
 
 /// One affinity link: neighbour group and affinity (Q0.16).
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
@@ -470,6 +483,103 @@ struct Scorer<'s> {
     memo: &'s mut [Memo],
 }
 
+/// The max-product relaxation of one box, after its ring scan: what it reads.
+struct Relax<'s> {
+    links: &'s [Link],
+    min_affinity: u32,
+    /// The strictly-inside bound as lanes for [`lanes_ge`].
+    inner: u64,
+    /// The box's tick.
+    tick: u32,
+    /// The box is hopeless once the subtracted mass passes this.
+    lim: u64,
+}
+
+impl Relax<'_> {
+    /// Runs the relaxation from the `len` groups the ring scan queued (`queue[..len]`, each
+    /// marked [`QUEUED`] with weight 1) and the ring's subtracted mass `sub`; gives the final
+    /// subtracted mass, or `None` once it passes `lim`. `queue` has more entries than there
+    /// are groups.
+    ///
+    /// The weights reached are those of the best path products whatever order the groups are
+    /// taken in: a weight only rises, a group is queued again whenever its weight rises, and
+    /// a group is expanded with its weight at that time, so at the end every link out of a
+    /// group gives its neighbour no more than the weight it has (the plain fixed point of the
+    /// max-product rule). The groups are taken first in, first out, and a group's links are
+    /// sorted by affinity, highest first, so the first link whose product
+    /// falls below `min_affinity` ends its expansion. `sub` is the sum, over the groups
+    /// reached, of `⌊m_i q_i / 2^16⌋` (each rise adds the difference), a function of the final
+    /// weights alone; it only grows, so "passes `lim` at some point" is "passes it at the
+    /// end".
+    #[inline(never)]
+    fn run(&self, nodes: &mut [Node], queue: &mut [u32], len: usize, sub: u64) -> Option<u64> {
+        let (links, inner, tick, lim) = (self.links, self.inner, self.tick, self.lim);
+        // The state of a group reached and queued by this box, weight 0.
+        let reached = u64::from(tick) << 32 | QUEUED;
+        let min_affinity = u64::from(self.min_affinity);
+        let cap = queue.len();
+        let mut sub = sub;
+        if sub > lim {
+            return None;
+        }
+        // A ring buffer of `cap` entries at `head..tail`. Only groups marked [`QUEUED`] for
+        // this box wait in it, each once, and there are fewer groups than entries: `tail`
+        // never comes round to `head`, so `head == tail` is the empty queue.
+        let mut head = 0usize;
+        let mut tail = if len < cap { len } else { 0 };
+        while head != tail {
+            let i = queue.get(head).copied().unwrap_or(0) as usize;
+            head = if head + 1 >= cap { 0 } else { head + 1 };
+            let Some(ni) = nodes.get_mut(i) else {
+                continue;
+            };
+            ni.state &= !QUEUED;
+            let qi = ni.state & WEIGHT;
+            let end = (ni.aend as usize).min(links.len());
+            let start = (ni.astart as usize).min(end);
+            for l in &links[start..end] {
+                // The weight test first: it needs no read of the neighbour. Links are sorted
+                // by affinity, highest first: the rest fall below too.
+                let nq = (qi * u64::from(l.a)) >> 16;
+                if nq < min_affinity {
+                    break;
+                }
+                let j = l.j as usize;
+                let Some(nj) = nodes.get_mut(j) else {
+                    continue;
+                };
+                // A group not yet reached for this box (another box's tick) has weight 0 and
+                // is not queued.
+                let st = nj.state;
+                let cur = if tick_of(st) == tick { st & WEIGHT } else { 0 };
+                if nq <= cur {
+                    continue;
+                }
+                // Only groups strictly inside the ring are relaxed. The weight test may come
+                // first: a group outside that carries this box's tick is a ring group, of
+                // weight 1, which no product exceeds.
+                if !lanes_ge(nj.bb, inner) {
+                    continue;
+                }
+                nj.state = reached | nq;
+                if st & !WEIGHT != reached {
+                    if let Some(s) = queue.get_mut(tail) {
+                        *s = j as u32;
+                    }
+                    tail = if tail + 1 >= cap { 0 } else { tail + 1 };
+                }
+                // A group strictly inside the ring has its anchor in the box.
+                let m = u64::from(nj.m);
+                sub += ((m * nq) >> 16) - ((m * cur) >> 16);
+            }
+            if sub > lim {
+                return None;
+            }
+        }
+        Some(sub)
+    }
+}
+
 impl Scorer<'_> {
     /// Grouped pixel magnitude strictly inside the outer ring of `b`: with the inner-box sum
     /// subtracted, an upper bound of the score's numerator (only groups lying strictly inside
@@ -558,10 +668,9 @@ impl Scorer<'_> {
 
     /// Starts a new box: a fresh stamp marks the groups it reaches.
     fn next_tick(&mut self) {
-        if self.tick == QUEUED - 1 {
+        if self.tick == u32::MAX {
             for n in self.nodes.iter_mut() {
-                n.stamp = 0;
-                n.q = 0;
+                n.state = 0;
             }
             self.tick = 0;
         }
@@ -596,17 +705,16 @@ impl Scorer<'_> {
         // Groups with a pixel on the outer ring of the box: the first pixel of each side, then
         // the starts of label runs along it (jump tables). Each gets weight 1 (only the ring
         // reaches groups before the relaxation, so a group reached before has weight 1).
-        let mut ring = |g: usize, sub: &mut u64| {
+        let mut ring = |g: usize| -> u64 {
             let Some(n) = nodes.get_mut(g) else {
-                return;
+                return 0;
             };
-            if n.stamp & !QUEUED == tick {
-                return;
+            if tick_of(n.state) == tick {
+                return 0;
             }
-            n.stamp = tick;
-            n.q = 65536;
+            n.state = u64::from(tick) << 32 | 65536;
             if len < cap {
-                n.stamp |= QUEUED;
+                n.state |= QUEUED;
                 if let Some(s) = queue.get_mut(len) {
                     *s = g as u32;
                 }
@@ -614,7 +722,9 @@ impl Scorer<'_> {
             }
             let (px, py) = (usize::from(n.px), usize::from(n.py));
             if px >= b.x0 && px < b.x1 && py >= b.y0 && py < b.y1 {
-                *sub += u64::from(n.m);
+                u64::from(n.m)
+            } else {
+                0
             }
         };
         let (x0, y0, x1, y1) = (b.x0, b.y0, b.x1 - 1, b.y1 - 1);
@@ -628,7 +738,7 @@ impl Scorer<'_> {
             let mut x = x0;
             let g = lr.get(x).copied().unwrap_or(0) as usize;
             if g != 0 {
-                ring(g, &mut sub);
+                sub += ring(g);
                 if sub > lim {
                     return None;
                 }
@@ -638,7 +748,7 @@ impl Scorer<'_> {
                 if x > x1 {
                     break;
                 }
-                ring(lr.get(x).copied().unwrap_or(0) as usize, &mut sub);
+                sub += ring(lr.get(x).copied().unwrap_or(0) as usize);
                 if sub > lim {
                     return None;
                 }
@@ -655,7 +765,7 @@ impl Scorer<'_> {
                 let mut y = y0 + 1;
                 let g = self.lab.get(y * w + x).copied().unwrap_or(0) as usize;
                 if g != 0 {
-                    ring(g, &mut sub);
+                    sub += ring(g);
                     if sub > lim {
                         return None;
                     }
@@ -665,10 +775,7 @@ impl Scorer<'_> {
                     if y >= y1 {
                         break;
                     }
-                    ring(
-                        self.lab.get(y * w + x).copied().unwrap_or(0) as usize,
-                        &mut sub,
-                    );
+                    sub += ring(self.lab.get(y * w + x).copied().unwrap_or(0) as usize);
                     if sub > lim {
                         return None;
                     }
@@ -678,11 +785,6 @@ impl Scorer<'_> {
                 }
             }
         }
-        // Max-product relaxation through groups strictly inside the ring (every reach above
-        // was followed by the hopeless test). The queue is a ring buffer of `cap` entries at
-        // `head..head + len`; a group waits in it at most once.
-        let links = self.links;
-        let min_affinity = self.min_affinity;
         // A group lies strictly inside the ring when x0 ≥ ring x0 + 1, y0 ≥ ring y0 + 1,
         // x1 ≤ ring x1 − 1 and y1 ≤ ring y1 − 1 (the ring's sides are below MAX_SIDE).
         let inner = lanes(
@@ -691,57 +793,14 @@ impl Scorer<'_> {
             LANE_MAX - x1 as u64 + 1,
             LANE_MAX - y1 as u64 + 1,
         );
-        let mut head = 0usize;
-        while len > 0 {
-            let i = queue.get(head).copied().unwrap_or(0) as usize;
-            head = if head + 1 >= cap { 0 } else { head + 1 };
-            len -= 1;
-            let Some(ni) = nodes.get_mut(i) else {
-                continue;
-            };
-            ni.stamp &= !QUEUED;
-            let qi = u64::from(ni.q);
-            let end = (ni.aend as usize).min(links.len());
-            let start = (ni.astart as usize).min(end);
-            for l in &links[start..end] {
-                // The weight test first: it needs no read of the neighbour.
-                let nq = ((qi * u64::from(l.a)) >> 16) as u32;
-                if nq < min_affinity {
-                    continue;
-                }
-                let j = l.j as usize;
-                let Some(nj) = nodes.get_mut(j) else {
-                    continue;
-                };
-                if !lanes_ge(nj.bb, inner) {
-                    continue;
-                }
-                if nj.stamp & !QUEUED != tick {
-                    nj.stamp = tick;
-                    nj.q = 0;
-                }
-                let cur = nj.q;
-                if nq <= cur {
-                    continue;
-                }
-                nj.q = nq;
-                if nj.stamp & QUEUED == 0 && len < cap {
-                    nj.stamp |= QUEUED;
-                    let t = head + len;
-                    let t = if t >= cap { t - cap } else { t };
-                    if let Some(s) = queue.get_mut(t) {
-                        *s = j as u32;
-                    }
-                    len += 1;
-                }
-                // A group strictly inside the ring has its anchor in the box.
-                let m = u64::from(nj.m);
-                sub += ((m * u64::from(nq)) >> 16) - ((m * u64::from(cur)) >> 16);
-            }
-            if sub > lim {
-                return None;
-            }
-        }
+        let relax = Relax {
+            links: self.links,
+            min_affinity: self.min_affinity,
+            inner,
+            tick,
+            lim,
+        };
+        let sub = relax.run(nodes, queue, len, sub)?;
         let s = ub.saturating_sub(sub);
         let v = (u128::from(s) << 16) / den;
         Some(v.min(u128::from(u32::MAX)) as u32)
@@ -1146,6 +1205,11 @@ fn propose_shifted(
                 }
             }
         }
+        // Highest affinity first: the relaxation stops a group's expansion at the first link
+        // whose product falls below `min_affinity` ([`Relax::run`]).
+        if let Some(own) = links.get_mut(astart..nl) {
+            own.sort_unstable_by_key(|l| core::cmp::Reverse(l.a));
+        }
         groups[i].astart = astart as u32;
         groups[i].acount = (nl - astart) as u32;
     }
@@ -1248,8 +1312,7 @@ fn propose_shifted(
             m: g.m,
             astart: g.astart,
             aend: g.astart + g.acount,
-            stamp: 0,
-            q: 0,
+            state: 0,
         };
     }
     let queue: &mut [u32] = arena.take(gcap + 1)?;
@@ -2018,6 +2081,141 @@ mod tests {
             let n = nms(&mut list, beta, eta, &mut by_area);
             assert_eq!(&list[..n], &naive[..], "beta {beta} eta {eta}");
             assert!(n > 1 || beta == 0, "{n}");
+        }
+    }
+
+    /// A small xorshift generator for the random cases.
+    struct Rng(u64);
+    impl Rng {
+        fn below(&mut self, n: u64) -> u64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            self.0 % n
+        }
+    }
+
+    /// The relaxation as scoring runs it (each group's links sorted by affinity and its
+    /// expansion stopped at the first product below `min_affinity`, groups taken first in,
+    /// first out, stale states of earlier boxes, the stop once past `lim`) against the plain
+    /// fixed point: every link of every reached group tried again and again until no weight
+    /// rises, then the sum of `⌊m q / 2^16⌋`, on random groups and links.
+    #[test]
+    fn relaxation_is_the_plain_fixed_point() {
+        let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+        let min_affinity = 3277u32;
+        for case in 0..400 {
+            let ng = 2 + rng.below(48) as usize;
+            let mut boxes = vec![(0u64, 0u64, 0u64, 0u64); ng + 1];
+            let mut mass = vec![0u32; ng + 1];
+            for g in 1..=ng {
+                let (x0, y0) = (rng.below(60), rng.below(60));
+                boxes[g] = (x0, y0, x0 + rng.below(5), y0 + rng.below(5));
+                mass[g] = rng.below(1 << 20) as u32;
+            }
+            let mut adj: Vec<Vec<(u32, u32)>> = vec![Vec::new(); ng + 1];
+            for _ in 0..rng.below(3 * ng as u64 + 1) {
+                let i = 1 + rng.below(ng as u64) as usize;
+                let j = 1 + rng.below(ng as u64) as usize;
+                if i == j || adj[i].iter().any(|l| l.0 == j as u32) {
+                    continue;
+                }
+                // Affinities from min_affinity to 1, the ends included.
+                let a = match rng.below(8) {
+                    0 => min_affinity,
+                    1 => 65536,
+                    _ => min_affinity + rng.below(65537 - u64::from(min_affinity)) as u32,
+                };
+                adj[i].push((j as u32, a));
+                adj[j].push((i as u32, a));
+            }
+            let mut links = Vec::new();
+            let mut nodes = vec![Node::default(); ng + 1];
+            for g in 1..=ng {
+                let astart = links.len() as u32;
+                let mut own: Vec<Link> = adj[g].iter().map(|&(j, a)| Link { j, a }).collect();
+                own.sort_unstable_by_key(|l| core::cmp::Reverse(l.a));
+                links.extend(own);
+                let (x0, y0, x1, y1) = boxes[g];
+                nodes[g] = Node {
+                    bb: lanes(x0, y0, LANE_MAX - x1, LANE_MAX - y1),
+                    px: x0 as u16,
+                    py: y0 as u16,
+                    m: mass[g],
+                    astart,
+                    aend: links.len() as u32,
+                    // A stale state of an earlier box, sometimes marked queued.
+                    state: (rng.below(5) << 32) | (rng.below(2) * QUEUED) | rng.below(65537),
+                };
+            }
+            // The ring (inclusive) and the strictly-inside test.
+            let (rx0, ry0) = (rng.below(20), rng.below(20));
+            let (rx1, ry1) = (rx0 + 4 + rng.below(44), ry0 + 4 + rng.below(44));
+            let inner = lanes(rx0 + 1, ry0 + 1, LANE_MAX - rx1 + 1, LANE_MAX - ry1 + 1);
+            let inside = |g: usize| {
+                let (x0, y0, x1, y1) = boxes[g];
+                x0 > rx0 && y0 > ry0 && x1 < rx1 && y1 < ry1
+            };
+            // Ring groups: some of those not strictly inside.
+            let ring: Vec<usize> = (1..=ng)
+                .filter(|&g| !inside(g) && rng.below(3) != 0)
+                .collect();
+            let ring_sub = rng.below(1 << 20);
+            // The plain fixed point.
+            let mut q = vec![0u64; ng + 1];
+            for &g in &ring {
+                q[g] = 65536;
+            }
+            loop {
+                let mut changed = false;
+                for i in 1..=ng {
+                    if q[i] == 0 {
+                        continue;
+                    }
+                    for &(j, a) in &adj[i] {
+                        let j = j as usize;
+                        let nq = (q[i] * u64::from(a)) >> 16;
+                        if nq >= u64::from(min_affinity) && inside(j) && nq > q[j] {
+                            q[j] = nq;
+                            changed = true;
+                        }
+                    }
+                }
+                if !changed {
+                    break;
+                }
+            }
+            let plain = ring_sub
+                + (1..=ng)
+                    .filter(|&g| inside(g))
+                    .map(|g| (u64::from(mass[g]) * q[g]) >> 16)
+                    .sum::<u64>();
+            let lims = [
+                plain.saturating_sub(1),
+                plain,
+                plain + 1,
+                rng.below(plain + 1),
+                u64::MAX,
+            ];
+            for (k, &lim) in lims.iter().enumerate() {
+                let tick = 7 + k as u32;
+                let mut nodes = nodes.clone();
+                let mut queue = vec![0u32; ng + 1];
+                for (n, &g) in ring.iter().enumerate() {
+                    nodes[g].state = u64::from(tick) << 32 | QUEUED | 65536;
+                    queue[n] = g as u32;
+                }
+                let relax = Relax {
+                    links: &links,
+                    min_affinity,
+                    inner,
+                    tick,
+                    lim,
+                };
+                let got = relax.run(&mut nodes, &mut queue, ring.len(), ring_sub);
+                let want = (plain <= lim).then_some(plain);
+                assert_eq!(got, want, "case {case} lim {lim}");
+            }
         }
     }
 
