@@ -229,8 +229,8 @@ struct Acc {
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 struct Node {
-    /// Bounding box, inclusive, as lanes `(x0, y0, LANE_MAX − x1, LANE_MAX − y1)` for
-    /// [`lanes_ge`].
+    /// Bounding box, inclusive, as lanes `(x0, y0, LANE_MAX − x1, LANE_MAX − y1)` with each
+    /// lane's top bit set, for [`lanes_ge_topped`].
     bb: u64,
     /// Anchor pixel ([`Group::px`]).
     px: u16,
@@ -267,9 +267,16 @@ fn lanes(a: u64, b: u64, c: u64, d: u64) -> u64 {
 
 /// True when every lane of `a` is at least that of `b` (lanes below 2^15): lane by lane,
 /// `a + 2^15 − b` lies in `1..2^16` (no borrow crosses lanes) and has its top bit set exactly
-/// when `a ≥ b`.
+/// when `a ≥ b`. (Scoring keeps the top bits set in its nodes and calls
+/// [`lanes_ge_topped`]; the tests check this form against plain comparisons.)
+#[cfg(test)]
 fn lanes_ge(a: u64, b: u64) -> bool {
-    ((a | LANE_TOP) - b) & LANE_TOP == LANE_TOP
+    lanes_ge_topped(a | LANE_TOP, b)
+}
+
+/// [`lanes_ge`] of `a` given with the top bit of each lane set (`a | LANE_TOP`).
+fn lanes_ge_topped(a: u64, b: u64) -> bool {
+    (a - b) & LANE_TOP == LANE_TOP
 }
 
 /// The bit of [`Node::state`] set while the group waits in the queue.
@@ -558,7 +565,7 @@ impl Relax<'_> {
                 // Only groups strictly inside the ring are relaxed. The weight test may come
                 // first: a group outside that carries this box's tick is a ring group, of
                 // weight 1, which no product exceeds.
-                if !lanes_ge(nj.bb, inner) {
+                if !lanes_ge_topped(nj.bb, inner) {
                     continue;
                 }
                 nj.state = reached | nq;
@@ -1306,7 +1313,7 @@ fn propose_shifted(
                 u64::from(g.y0).min(LANE_MAX),
                 LANE_MAX - u64::from(g.x1).min(LANE_MAX),
                 LANE_MAX - u64::from(g.y1).min(LANE_MAX),
-            ),
+            ) | LANE_TOP,
             px: g.px,
             py: g.py,
             m: g.m,
@@ -2138,7 +2145,7 @@ mod tests {
                 links.extend(own);
                 let (x0, y0, x1, y1) = boxes[g];
                 nodes[g] = Node {
-                    bb: lanes(x0, y0, LANE_MAX - x1, LANE_MAX - y1),
+                    bb: lanes(x0, y0, LANE_MAX - x1, LANE_MAX - y1) | LANE_TOP,
                     px: x0 as u16,
                     py: y0 as u16,
                     m: mass[g],
