@@ -18,7 +18,7 @@
 //!   caller's background image (u16 Q0.16, e.g. the triangle-smoothed occlusion edge map)
 //!   when one is given, and `T` = [`ProbConfig::tie_band`];
 //! - **tie-break** pixels, with no evidence (`b = 0`): `P = 1 + (T − 2) · d` (in LSB, `d`
-//!   as a fraction) when the caller's dense image (u16 Q0.16, e.g. edge density at a coarse
+//!   as a fraction, rounded) when the caller's dense image (u16 Q0.16, e.g. edge density at a coarse
 //!   scale) is `d > 0` there, so that every such pixel is above 0; `P = 0` where `d = 0` or
 //!   without a dense image (and for `T ≤ 1`).
 //!
@@ -348,13 +348,16 @@ pub fn probability_map(
                     // b ≤ 2^32, so T + (F − 1 − T) · b / 2^32 ≤ F − 1 (floor).
                     (tie + (((f - 1 - tie) * b) >> 32)) as u16
                 } else {
-                    // 0 < d ≤ 65535, so 1 + (T − 2) · d / 65535 ≤ T − 1 (floor): every
-                    // pixel with a dense value gets a level above 0. 0 when T ≤ 1.
+                    // 0 < d ≤ 65535, so 1 + (T − 2) · d / 65535 ≤ T − 1 (rounded): every
+                    // pixel with a dense value gets a level above 0. 0 when T ≤ 1. Rounded,
+                    // not floored: the band has few levels (the contrast floor uses about
+                    // 16), and a floor would sit half a level below the real value, enough
+                    // to move a tenth of the road across a threshold there.
                     let d = dense_row
                         .and_then(|r| r.get(x))
                         .map_or(0, |&d| u64::from(d));
                     if d > 0 && tie > 1 {
-                        (1 + (tie - 2) * d / 65535) as u16
+                        (1 + ((tie - 2) * d + 32767) / 65535) as u16
                     } else {
                         0
                     }
@@ -602,10 +605,11 @@ mod tests {
         assert_eq!(out[5], t + 1919);
         // The lower box with the background at 0: b = (1 + 0) / 2 as well.
         assert_eq!(out[2 * w + 3], t + 1919);
-        // No evidence: 1 + (T - 2) * d / 65535, floor, increasing with d and below T; 0 only
-        // where d = 0 (pixel 0 is in the box; the smallest dense value here is 3000).
-        assert_eq!(out[2], 1 + (254 * 6000 / 65535) as u16);
-        assert_eq!(out[2 * w + 5], 1 + (254 * 51000 / 65535) as u16);
+        // No evidence: 1 + (T - 2) * d / 65535, rounded, increasing with d and below T; 0
+        // only where d = 0 (pixel 0 is in the box; the smallest dense value here is 3000).
+        // 254 * 6000 / 65535 = 23.25 and 254 * 51000 / 65535 = 197.7.
+        assert_eq!(out[2], 1 + 23);
+        assert_eq!(out[2 * w + 5], 1 + 198);
         let mut one = dense.clone();
         one[2] = 1;
         one[3] = 0;
