@@ -725,9 +725,9 @@ fn float_chain_matches_the_core() {
         // boxes, scores and background, but the float chain's dense tie-break image (the
         // core does not show its fusion sum), which differs by about 1e-3 and enters the
         // tie band scaled by 256/65535. With the dense image's contrast floor (2026-12-23)
-        // 8.1e-6: the pixels that were 0 in both chains beyond the layers' reach now sit in
-        // the tie band, where the core floors (about 0.5 LSB each) and the float does not.
-        ("probability alone, mean abs", most(&|g| g.iso_prob.0), 9e-6),
+        // 5.7e-6: the pixels that were 0 in both chains beyond the layers' reach now sit in
+        // the tie band, which the core rounds (8.1e-6 while it floored, half an LSB each).
+        ("probability alone, mean abs", most(&|g| g.iso_prob.0), 8e-6),
         (
             "probability alone, max abs",
             most(&|g| g.iso_prob.1),
