@@ -7,7 +7,10 @@
 #
 # docs/results.md compares the two on its 24 test frames, where one instance moves a recall
 # by 0.04-0.14; this set is larger so that the comparison measures the two chains rather
-# than a few instances. Takes about 20 minutes on the 2-core development machine (the float
+# than a few instances. Two more fixed-point runs see the frames with every colour value moved
+# by one level at random (`tod detect --jitter 1`, `--jitter 2`): how far the chain's own
+# outputs move under a rounding-level change of the input, the scale against which the fixed
+# vs float differences are read. Takes about 25 minutes on the 2-core development machine (the float
 # chain is most of it). Intermediate files go to $OUT (default out/fixed-vs-float);
 # `--reuse` keeps the evaluations already there and rewrites only the report.
 set -euo pipefail
@@ -24,10 +27,13 @@ if [ ! -f "$OUT/data/.complete" ]; then
   $tod synth --out "$OUT/data" --test $TEST --seed $SEED --force
   touch "$OUT/data/.complete"
 fi
-for chain in fixed float; do
+for chain in fixed float jitter1 jitter2; do
   if [ $REUSE = 1 ] && [ -f "$OUT/eval-$chain/metrics.json" ]; then continue; fi
   args=()
-  if [ $chain = float ]; then args=(--float); fi
+  case $chain in
+    float) args=(--float) ;;
+    jitter*) args=(--jitter "${chain#jitter}") ;;
+  esac
   t=$SECONDS
   $tod detect --model "$MODEL" --input "$OUT/data" --split test --out "$OUT/det-$chain" \
     --force "${args[@]}"
@@ -36,7 +42,13 @@ for chain in fixed float; do
   echo "$chain: detect + eval $((SECONDS - t)) s" | tee -a "$OUT/times.txt"
 done
 $tod results-table --run "fixed point=$OUT/eval-fixed" --run "float reference=$OUT/eval-float" \
-  --compare "fixed point,float reference" --out "$OUT/tables.md" --force
+  --run "fixed point (input jitter 1)=$OUT/eval-jitter1" \
+  --run "fixed point (input jitter 2)=$OUT/eval-jitter2" \
+  --compare "fixed point,float reference" \
+  --compare "fixed point,fixed point (input jitter 1)" \
+  --compare "fixed point,fixed point (input jitter 2)" \
+  --compare "fixed point (input jitter 1),fixed point (input jitter 2)" \
+  --out "$OUT/tables.md" --force
 {
   echo "# Fixed point vs float reference on 160 test frames"
   echo
@@ -44,6 +56,10 @@ $tod results-table --run "fixed point=$OUT/eval-fixed" --run "float reference=$O
   echo "\`$MODEL\` on the $TEST test frames of \`tod synth --test $TEST --seed $SEED\` (default"
   echo "scene config, 2048x1024), \`tod detect\` (fixed-point core) against \`tod detect --float\`"
   echo "(the f64 reference chain, \`host/src/reference/pipeline.rs\`), both scored by \`tod eval\`."
+  echo "The two jittered runs are the fixed-point chain on the same frames with every colour value"
+  echo "moved by one level at random (\`tod detect --jitter 1\`, \`--jitter 2\`): their differences from"
+  echo "the plain run, and from each other, are how far this chain's own outputs move under a"
+  echo "rounding-level change of its input."
   echo "What the differences are made of: \`docs/results-notes.md\`, \"Fixed vs float on 160 frames\"."
   echo
   cat "$OUT/tables.md"

@@ -74,6 +74,7 @@ pub fn run(args: Args) -> Result<()> {
         overlay_boxes: 20,
         force: args.force,
         float: false,
+        jitter: None,
         resize: false,
     })?;
     if let Some(real) = &args.real {
@@ -87,6 +88,7 @@ pub fn run(args: Args) -> Result<()> {
             overlay_boxes: 20,
             force: args.force,
             float: false,
+            jitter: None,
             resize: true,
         })?;
     }

@@ -26,6 +26,29 @@ use tod_core::prob_map::ScoredBox;
 use tod_core::proposals::Proposal;
 use tod_core::{ImageView, Rect};
 
+/// `img` with every colour value moved by one level at random: down or up with probability
+/// 1/4 each, unchanged otherwise, saturating at 0 and 255. The stream depends only on `seed`
+/// and `name`, so a frame gets the same change whatever the thread or the order.
+pub fn jitter(mut img: image::RgbImage, seed: u64, name: &str) -> image::RgbImage {
+    let key = name.bytes().fold(0xCBF2_9CE4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3)
+    });
+    let mut rng = crate::rng::Rng::stream(seed, key);
+    let mut bits = 0u64;
+    for (i, v) in img.as_mut().iter_mut().enumerate() {
+        if i % 32 == 0 {
+            bits = rng.next_u64();
+        }
+        *v = match bits & 3 {
+            0 => v.saturating_sub(1),
+            1 => v.saturating_add(1),
+            _ => *v,
+        };
+        bits >>= 2;
+    }
+    img
+}
+
 /// Arguments of `tod detect`.
 #[derive(ClapArgs, Debug)]
 pub struct Args {
@@ -64,6 +87,13 @@ pub struct Args {
     /// fixed-point core: same files and formats, much slower.
     #[arg(long)]
     pub float: bool,
+    /// Before detecting, move every colour value of every frame by one level at random
+    /// (down or up with probability 1/4 each, unchanged otherwise, saturating at 0 and 255;
+    /// the stream is seeded by this value and the frame's name). A measurement tool: two
+    /// runs that differ only by this show how much the outputs depend on rounding-level
+    /// changes of the input, the scale against which fixed vs float differences are read.
+    #[arg(long, value_name = "SEED")]
+    pub jitter: Option<u64>,
 }
 
 /// One input frame: its name and image file.
@@ -319,6 +349,10 @@ pub fn run(args: Args) -> Result<()> {
             } else {
                 img
             };
+            let img = match args.jitter {
+                Some(seed) => jitter(img, seed, &f.name),
+                None => img,
+            };
             let t = Instant::now();
             let d = match &float {
                 Some(fm) => crate::reference::pipeline::detect_image_float(
@@ -369,4 +403,38 @@ pub fn run(args: Args) -> Result<()> {
         }
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::jitter;
+
+    #[test]
+    fn jitter_moves_values_by_one_level_reproducibly() {
+        let mut img = image::RgbImage::new(64, 48);
+        for (i, v) in img.as_mut().iter_mut().enumerate() {
+            // Both ends of the range appear, so saturation is exercised.
+            *v = [0u8, 255, 17, 128][i % 4];
+        }
+        let a = jitter(img.clone(), 7, "frame_a");
+        assert_eq!(a, jitter(img.clone(), 7, "frame_a"));
+        assert_ne!(a, jitter(img.clone(), 8, "frame_a"));
+        assert_ne!(a, jitter(img.clone(), 7, "frame_b"));
+        let (mut down, mut up) = (0usize, 0usize);
+        for (&o, &j) in img.as_raw().iter().zip(a.as_raw()) {
+            let d = i16::from(j) - i16::from(o);
+            assert!(d.abs() <= 1, "{o} -> {j}");
+            down += usize::from(d < 0);
+            up += usize::from(d > 0);
+        }
+        // 9216 values: a quarter each way, less the saturated ends (a quarter of the values
+        // cannot go down, another quarter cannot go up).
+        let n = img.as_raw().len();
+        for c in [down, up] {
+            assert!(
+                c > n * 3 / 16 - n / 40 && c < n * 3 / 16 + n / 40,
+                "{c} of {n}"
+            );
+        }
+    }
 }
