@@ -294,27 +294,60 @@ pub fn probability_map(
     let low_row: &mut [u32] = arena.take(width + 1)?;
     let (top, low) = ranked.split_at(ranked.len().div_ceil(2));
 
-    // Pass 1: the maxima.
-    let (mut top_max, mut low_max) = (0u32, 0u32);
-    for y in 0..height as u32 {
-        coverage_row(top, y, top_row);
-        coverage_row(low, y, low_row);
-        top_max = top_max.max(top_row.iter().take(width).copied().max().unwrap_or(0));
-        low_max = low_max.max(low_row.iter().take(width).copied().max().unwrap_or(0));
-    }
+    // Pass 1: the maxima. Every box covering a pixel (x, y) also covers (x, y'), y' the
+    // lowest top row among them (y' ≤ y < its bottom for each), so the coverage at (x, y')
+    // is at least that at (x, y): each maximum is reached on a row where one of its boxes
+    // starts, and only those rows are summed.
+    let max_over_top_rows = |half: &[ScoredBox], row: &mut [u32]| {
+        let mut m = 0u32;
+        for y in 0..height as u32 {
+            if half.iter().any(|b| b.y == y && b.w > 0 && b.h > 0) {
+                coverage_row(half, y, row);
+                m = m.max(row.iter().take(width).copied().max().unwrap_or(0));
+            }
+        }
+        m
+    };
+    let top_max = max_over_top_rows(top, top_row);
+    let low_max = max_over_top_rows(low, low_row);
 
     // Pass 2: the values.
     let f = u64::from(config.background_ceiling);
     let tie = u64::from(config.tie_band);
     let span = 65535 - f;
+    // The tie band's level of a dense value d (see below).
+    let tie_level = |d: u16| -> u16 {
+        if d > 0 && tie > 1 {
+            (1 + ((tie - 2) * u64::from(d) + 32767) / 65535) as u16
+        } else {
+            0
+        }
+    };
     for y in 0..height {
-        coverage_row(top, y as u32, top_row);
-        coverage_row(low, y as u32, low_row);
         let bg_row = background.and_then(|b| b.row(y));
         let dense_row = dense.and_then(|d| d.row(y));
         let Some(out_row) = out.get_mut(y * width..(y + 1) * width) else {
             continue;
         };
+        let yy = y as u32;
+        let boxed = ranked
+            .iter()
+            .any(|b| b.w > 0 && yy >= b.y && u64::from(yy) < b.rect().bottom());
+        if !boxed && bg_row.is_none_or(|r| r.iter().all(|&e| e == 0)) {
+            // No box and no background on the row: every pixel has b = 0, and the loop
+            // below would give each its tie level.
+            match dense_row {
+                Some(r) => {
+                    for (o, &d) in out_row.iter_mut().zip(r) {
+                        *o = tie_level(d);
+                    }
+                }
+                None => out_row.fill(0),
+            }
+            continue;
+        }
+        coverage_row(top, yy, top_row);
+        coverage_row(low, yy, low_row);
         // Coverage sums are constant along runs of a row: each quotient is worked out once
         // per distinct sum (the same integers as per pixel, without a division per pixel).
         let (mut last_t, mut in_box) = (u64::MAX, 0u16);
@@ -353,14 +386,7 @@ pub fn probability_map(
                     // not floored: the band has few levels (the contrast floor uses about
                     // 16), and a floor would sit half a level below the real value, enough
                     // to move a tenth of the road across a threshold there.
-                    let d = dense_row
-                        .and_then(|r| r.get(x))
-                        .map_or(0, |&d| u64::from(d));
-                    if d > 0 && tie > 1 {
-                        (1 + ((tie - 2) * d + 32767) / 65535) as u16
-                    } else {
-                        0
-                    }
+                    tie_level(dense_row.and_then(|r| r.get(x)).map_or(0, |&d| d))
                 }
             };
         }
@@ -672,5 +698,116 @@ mod tests {
         // Without the dense image the same pixels stay at 0.
         probability_map(&c, &ranked, Some(bgv), None, w, h, &mut scratch, &mut out).unwrap();
         assert_eq!((out[2], out[2 * w + 5], out[5]), (0, 0, t + 1919));
+    }
+
+    /// The module doc's formula, pixel by pixel, with the coverage sums and their maxima
+    /// summed box by box (no difference arrays, no row skipping).
+    fn brute_map(
+        c: &ProbConfig,
+        ranked: &[ScoredBox],
+        bg: Option<&[u16]>,
+        dense: Option<&[u16]>,
+        w: usize,
+        h: usize,
+    ) -> Vec<u16> {
+        let (top, low) = ranked.split_at(ranked.len().div_ceil(2));
+        let cover = |half: &[ScoredBox], x: usize, y: usize| -> u64 {
+            half.iter()
+                .filter(|b| {
+                    let (x, y) = (x as u64, y as u64);
+                    (u64::from(b.x)..u64::from(b.x) + u64::from(b.w)).contains(&x)
+                        && (u64::from(b.y)..u64::from(b.y) + u64::from(b.h)).contains(&y)
+                })
+                .map(|b| u64::from(b.score))
+                .sum()
+        };
+        let px: Vec<(usize, usize)> = (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).collect();
+        let top_max = px.iter().map(|&(x, y)| cover(top, x, y)).max().unwrap_or(0);
+        let low_max = px.iter().map(|&(x, y)| cover(low, x, y)).max().unwrap_or(0);
+        let (f, t) = (u64::from(c.background_ceiling), u64::from(c.tie_band));
+        px.iter()
+            .map(|&(x, y)| {
+                let i = y * w + x;
+                let s = cover(top, x, y);
+                if s > 0 {
+                    return (f + ((65535 - f) * s + top_max / 2) / top_max) as u16;
+                }
+                let l = cover(low, x, y);
+                let from_boxes = if low_max > 0 { (l << 32) / low_max } else { 0 };
+                let b = match bg {
+                    Some(g) => (from_boxes + ((u64::from(g[i]) << 32) / 65535)) / 2,
+                    None => from_boxes,
+                };
+                if b > 0 {
+                    return (t + (((f - 1 - t) * b) >> 32)) as u16;
+                }
+                let d = dense.map_or(0, |d| u64::from(d[i]));
+                if d > 0 && t > 1 {
+                    (1 + ((t - 2) * d + 32767) / 65535) as u16
+                } else {
+                    0
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_map_equals_the_formula_pixel_by_pixel() {
+        let mut seed = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = |n: u64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed % n.max(1)
+        };
+        for case in 0..60 {
+            let (w, h) = (1 + next(40) as usize, 1 + next(30) as usize);
+            let n = next(12) as usize;
+            let mut ranked: Vec<ScoredBox> = (0..n)
+                .map(|_| {
+                    // Some boxes reach past the frame, a few are empty.
+                    let (x, y) = (next(w as u64 + 3) as u32, next(h as u64 + 3) as u32);
+                    let (bw, bh) = (next(w as u64 / 2 + 2) as u32, next(h as u64 / 2 + 2) as u32);
+                    sb(x, y, bw, bh, 1 + next(65535) as u16)
+                })
+                .collect();
+            ranked.sort_by(|a, b| b.score.cmp(&a.score));
+            // Background only on some rows, dense values with zeros and extremes.
+            let bg: Vec<u16> = (0..w * h)
+                .map(|i| {
+                    if (i / w) % 3 == 0 && next(2) == 0 {
+                        next(65536) as u16
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            let dense: Vec<u16> = (0..w * h)
+                .map(|_| [0, 1, 65535, next(65536) as u16][next(4) as usize])
+                .collect();
+            let c = ProbConfig {
+                tie_band: [0, 1, 2, 256][case % 4],
+                ..ProbConfig::default()
+            };
+            let mut scratch = vec![0u8; map_scratch_len(w, h)];
+            let mut out = vec![0u16; w * h];
+            for (b, d) in [(true, true), (true, false), (false, true), (false, false)] {
+                let bgv = b.then(|| ImageView::new(&bg, w, h).unwrap());
+                let dv = d.then(|| ImageView::new(&dense, w, h).unwrap());
+                probability_map(&c, &ranked, bgv, dv, w, h, &mut scratch, &mut out).unwrap();
+                let want = brute_map(
+                    &c,
+                    &ranked,
+                    b.then_some(&bg[..]),
+                    d.then_some(&dense[..]),
+                    w,
+                    h,
+                );
+                assert_eq!(
+                    out, want,
+                    "case {case}, {w}x{h}, {n} boxes, bg {b}, dense {d}"
+                );
+            }
+        }
     }
 }
