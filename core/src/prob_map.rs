@@ -733,7 +733,7 @@ mod tests {
                     return (f + ((65535 - f) * s + top_max / 2) / top_max) as u16;
                 }
                 let l = cover(low, x, y);
-                let from_boxes = if low_max > 0 { (l << 32) / low_max } else { 0 };
+                let from_boxes = (l << 32).checked_div(low_max).unwrap_or(0);
                 let b = match bg {
                     Some(g) => (from_boxes + ((u64::from(g[i]) << 32) / 65535)) / 2,
                     None => from_boxes,
@@ -771,7 +771,7 @@ mod tests {
                     sb(x, y, bw, bh, 1 + next(65535) as u16)
                 })
                 .collect();
-            ranked.sort_by(|a, b| b.score.cmp(&a.score));
+            ranked.sort_by_key(|b| core::cmp::Reverse(b.score));
             // Background only on some rows, dense values with zeros and extremes.
             let bg: Vec<u16> = (0..w * h)
                 .map(|i| {
