@@ -2,7 +2,7 @@
 # Regenerates docs/results.md (issue "multi-layer obstacle pipeline", section Show) in one
 # command: `bash scripts/results.sh`. Everything is deterministic for the settings below.
 #
-#   benchmark: tod synth, default scene config, seed 1, 48 train / 24 test frames at
+#   benchmark: tod synth, default scene config, seed 1, 48 train / 96 test frames at
 #              2048x1024 (test scenes are disjoint from training scenes)
 #   models:    Ours@1..Ours@4 (tod train --layers K --ucm: the release blend with the
 #              ultrametric contour map, every layer at the frame's scale), the baseline (one layer, plain fused
@@ -13,7 +13,7 @@
 #              all with the edge forest of $EDGES
 #   runs:      tod detect (fixed point) on the test split, Ours@4 also with --float, the
 #              real road frame, tod eval, tod results-table, tod bench
-# Takes about 15-25 minutes on the 2-core development machine. Intermediate files go to
+# Takes about 30-40 minutes on the 2-core development machine. Intermediate files go to
 # $OUT (default out/results); docs/results.md and docs/results-*.png are overwritten.
 #
 # `bash scripts/results.sh --reuse` keeps the bundles, detections and evaluations already in
@@ -27,15 +27,22 @@ if [ "${1:-}" = "--reuse" ]; then REUSE=1; fi
 OUT=${OUT:-out/results}
 EDGES=${EDGES:-models/edges-bsds-small.todm}
 REAL=${REAL:-../shared/data/road-frames/01_Hanns_Klemm_Str_45_000000_000270_leftImg8bit.jpg}
-SEED=1 TRAIN=48 TEST=24
+# 96 test frames (about 140 instances): on 24, one instance moved a band's recall by 0.04-0.14.
+# The training frames, and the first 24 test frames, are those of the 24-frame set.
+SEED=1 TRAIN=48 TEST=96
 cargo build --release -q -p tod-host
 tod=target/release/tod
 mkdir -p "$OUT"
 start=$SECONDS
 
-if [ ! -f "$OUT/data/.complete" ]; then
+# The marker names the set, so a folder of another seed or size is generated again.
+if [ "$(cat "$OUT/data/.complete" 2>/dev/null)" != "seed $SEED train $TRAIN test $TEST" ]; then
+  if [ $REUSE = 1 ] && [ -d "$OUT/data" ]; then
+    echo "--reuse: $OUT/data is not the set of seed $SEED, $TRAIN/$TEST frames; run without --reuse" >&2
+    exit 1
+  fi
   $tod synth --out "$OUT/data" --train $TRAIN --test $TEST --seed $SEED --force
-  touch "$OUT/data/.complete"
+  echo "seed $SEED train $TRAIN test $TEST" > "$OUT/data/.complete"
 fi
 
 train() { # name args...
