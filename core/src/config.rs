@@ -13,7 +13,7 @@
 //! | 16 | i32 | horizon row, frame rows, **Q16.16** |
 //! | 20 | u8 | layer count K (1..=4) |
 //! | 21 | u8 | fusion mode: 0 far to near (paper), 1 crop of the fully fused map (release) |
-//! | 22 | u8 | flags: bit 0 = plain edges (no occlusion classifier: O_k = Ê_k, the baseline); bit 1 = UCM contours (the release blend's U is the ultrametric contour map, `crate::ucm`); bit 2 = the UCM's boundary strength is `1 − A_st` from the edge forest's leaf segmentations (`crate::affinity`; only with bit 1) |
+//! | 22 | u8 | flags: bit 0 = plain edges (no occlusion classifier: O_k = Ê_k, the baseline); bit 1 = UCM contours (the release blend's U is the ultrametric contour map, `crate::ucm`); bit 2 = the UCM's boundary strength is `1 − A_st` from the edge forest's leaf segmentations (`crate::affinity`; only with bit 1); bit 3 = fused floor (each layer's occlusion map is at least its fused edge map, pixel by pixel; not with bit 0) |
 //! | 23 | u8 | reserved, 0 |
 //! | 24 + 20k | 4 x u32, i8, 3 x u8 | layer k (near to far): x, y, w, h, scale shift, reserved 0 |
 //!
@@ -41,6 +41,9 @@ pub const FLAG_UCM_CONTOURS: u8 = 2;
 /// Flags bit: the UCM's boundary strength from the forest's affinities
 /// ([`PipelineConfig::ucm_affinity`]); only with [`FLAG_UCM_CONTOURS`].
 pub const FLAG_UCM_AFFINITY: u8 = 4;
+/// Flags bit: the occlusion map is floored by the fused edges
+/// ([`PipelineConfig::fused_floor`]); not with [`FLAG_PLAIN_EDGES`].
+pub const FLAG_FUSED_FLOOR: u8 = 8;
 
 /// How the layers' edge maps are combined (spec §0).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -97,6 +100,10 @@ pub struct PipelineConfig {
     /// superpixels' affinities under the edge forest's leaf segmentations
     /// ([`crate::affinity`]) instead of the mean fused strength along each atomic edge.
     pub ucm_affinity: bool,
+    /// Each layer's occlusion map is raised to its fused edge map wherever that is
+    /// stronger (`O_k = max(O_k, Ê_k)`), so an outline the superpixel boundaries miss (a
+    /// low-contrast obstacle's top against the road) still reaches the proposal search.
+    pub fused_floor: bool,
     layers: [LayerFrame; MAX_LAYERS],
     count: usize,
 }
@@ -143,6 +150,7 @@ impl PipelineConfig {
             plain_edges: false,
             ucm_contours: false,
             ucm_affinity: false,
+            fused_floor: false,
             layers: stored,
             count: layers.len(),
         })
@@ -173,13 +181,17 @@ impl PipelineConfig {
             _ => return Err(bad("unknown fusion mode")),
         };
         let flags = *data.get(22).ok_or(short)?;
-        if flags & !(FLAG_PLAIN_EDGES | FLAG_UCM_CONTOURS | FLAG_UCM_AFFINITY) != 0
+        if flags & !(FLAG_PLAIN_EDGES | FLAG_UCM_CONTOURS | FLAG_UCM_AFFINITY | FLAG_FUSED_FLOOR)
+            != 0
             || *data.get(23).ok_or(short)? != 0
         {
             return Err(bad("unknown flags or reserved bytes not zero"));
         }
         if flags & FLAG_UCM_AFFINITY != 0 && flags & FLAG_UCM_CONTOURS == 0 {
             return Err(bad("UCM affinity flag without the UCM contours flag"));
+        }
+        if flags & FLAG_FUSED_FLOOR != 0 && flags & FLAG_PLAIN_EDGES != 0 {
+            return Err(bad("fused floor flag with the plain edges flag"));
         }
         if count == 0 || count > MAX_LAYERS {
             return Err(bad("layer count outside 1..=4"));
@@ -201,6 +213,7 @@ impl PipelineConfig {
         c.plain_edges = flags & FLAG_PLAIN_EDGES != 0;
         c.ucm_contours = flags & FLAG_UCM_CONTOURS != 0;
         c.ucm_affinity = flags & FLAG_UCM_AFFINITY != 0;
+        c.fused_floor = flags & FLAG_FUSED_FLOOR != 0;
         Ok(c)
     }
 
@@ -236,6 +249,10 @@ impl PipelineConfig {
             0
         }) | (if self.ucm_contours && self.ucm_affinity {
             FLAG_UCM_AFFINITY
+        } else {
+            0
+        }) | (if self.fused_floor && !self.plain_edges {
+            FLAG_FUSED_FLOOR
         } else {
             0
         });
@@ -305,26 +322,32 @@ mod tests {
     #[test]
     fn flags_round_trip() {
         let mut buf = [0u8; 128];
-        for (plain, ucm, affinity) in [
-            (false, true, false),
-            (true, false, false),
-            (true, true, false),
-            (false, true, true),
+        for (plain, ucm, affinity, floor) in [
+            (false, true, false, false),
+            (true, false, false, false),
+            (true, true, false, false),
+            (false, true, true, false),
+            (false, true, false, true),
+            (false, false, false, true),
         ] {
             let mut c = sample();
             c.plain_edges = plain;
             c.ucm_contours = ucm;
             c.ucm_affinity = affinity;
+            c.fused_floor = floor;
             let n = c.encode(&mut buf).unwrap();
             assert_eq!(
                 buf[22],
-                u8::from(plain) | (u8::from(ucm) << 1) | (u8::from(affinity) << 2)
+                u8::from(plain)
+                    | (u8::from(ucm) << 1)
+                    | (u8::from(affinity) << 2)
+                    | (u8::from(floor) << 3)
             );
             assert_eq!(PipelineConfig::parse(&buf[..n]), Ok(c));
         }
         let n = sample().encode(&mut buf).unwrap();
-        // The affinity bit alone, and an unknown bit.
-        for flags in [4, 8] {
+        // The affinity bit alone, the floor with plain edges, and an unknown bit.
+        for flags in [4, 9, 16] {
             buf[22] = flags;
             assert!(PipelineConfig::parse(&buf[..n]).is_err(), "flags {flags}");
         }

@@ -913,6 +913,13 @@ impl Run<'_, '_> {
                 )?;
             }
         }
+        if self.models.config.fused_floor {
+            // Both maps are Q0.16 with their maxima at 65535: the floor keeps the blend's
+            // boost of occlusion edges and gives back the outlines no boundary follows.
+            for (o, &f) in occ[..n].iter_mut().zip(&fused_plane[..n]) {
+                *o = (*o).max(f);
+            }
+        }
         self.search(k, search, observe)
     }
 

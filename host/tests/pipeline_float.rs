@@ -200,6 +200,10 @@ struct Figures {
     // Strong (map-summed) and ranked box counts, core and float chain.
     strong: (usize, usize),
     ranked: (usize, usize),
+    // With the bundle's fused floor, in the core's maps: pixels whose O_k is below Ê_k
+    // (never, if the floor works), and pixels off every atomic edge with O_k = Ê_k > 0 (only
+    // the floor reaches those).
+    floor: (usize, usize),
 }
 
 fn figures(
@@ -279,8 +283,17 @@ fn figures(
             .unwrap();
             let lin = fm.occlusion.as_ref().unwrap();
             let sc: Vec<f64> = feats.iter().map(|x| lin.score(x)).collect();
-            let o =
+            let mut o =
                 pipeline::occlusion_of_scores(cfg.occlusion_blend, &c.fused[i], &c.edge_id[i], &sc);
+            if models.config.fused_floor {
+                for (o, &e) in o.iter_mut().zip(&c.fused[i]) {
+                    *o = o.max(f64::from(e) / 65535.0);
+                }
+                for ((&o, &e), &id) in c.occlusion[i].iter().zip(&c.fused[i]).zip(&c.edge_id[i]) {
+                    g.floor.0 += usize::from(o < e);
+                    g.floor.1 += usize::from(id == 0 && e > 0 && o == e);
+                }
+            }
             let (m, x) = err(c.occlusion[i].iter().map(|&v| f64::from(v) / 65535.0), &o);
             iso_o_sum += m * n as f64;
             iso_o_max = iso_o_max.max(x);
@@ -895,4 +908,38 @@ fn plain_edges_release_fusion_and_scaled_layers() {
     // Measured 0.0050 (TPR at 0.5 % FPR; 2 instances, none recalled by either chain); 0.0144
     // before the float search's exact sums.
     assert!(worst <= 0.007, "largest headline difference {worst}");
+}
+
+#[test]
+fn fused_floor_keeps_the_fused_edges_in_the_occlusion_map() {
+    let params = TrainParams {
+        fused_floor: true,
+        forest: ForestParams {
+            trees: 8,
+            ..ForestParams::default()
+        },
+        ..TrainParams::default()
+    };
+    let (runs, worst) = run_both("floor", &params, 12, 4, 13);
+    let fig: Vec<&Figures> = runs.iter().map(|r| &r.0).collect();
+    let most = |f: &dyn Fn(&Figures) -> f64| fig.iter().map(|g| f(g)).fold(0.0, f64::max);
+    let below: usize = fig.iter().map(|g| g.floor.0).sum();
+    let raised: usize = fig.iter().map(|g| g.floor.1).sum();
+    eprintln!(
+        "floor: {below} pixels below the fused map, {raised} raised off the boundaries; \
+         occ {:.3e} alone {:.3e}/{:.3e} frame occ {:.3e} worst {worst:.4}",
+        most(&|g| g.occlusion.0),
+        most(&|g| g.iso_occlusion.0),
+        most(&|g| g.iso_occlusion.1),
+        most(&|g| g.frame_occ.0),
+    );
+    assert_eq!(below, 0, "the core's O_k fell below its fused map");
+    assert!(raised > 1000, "the floor raised only {raised} pixels");
+    // Measured (4 frames of 512x256): O_k 4.87e-4 (the floor adds the fused map's own
+    // core/float difference), alone 1.80e-5 max, frame map 1.84e-4, headline 0.0153 (TPR at
+    // 1.5 % FPR, 8 instances).
+    assert!(most(&|g| g.occlusion.0) <= 7e-4);
+    assert!(most(&|g| g.iso_occlusion.1) <= 2.5e-5);
+    assert!(most(&|g| g.frame_occ.0) <= 3e-4);
+    assert!(worst <= 0.03, "largest headline difference {worst}");
 }

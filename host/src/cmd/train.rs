@@ -58,6 +58,12 @@ pub struct Args {
     /// instead of every size its region's rows admit: fewer windows, far less search time.
     #[arg(long)]
     pub layer_prior: bool,
+    /// Each layer's occlusion map is raised to its fused edge map wherever that is stronger
+    /// (CONF flags bit 3), so the proposal search still sees outlines no superpixel boundary
+    /// follows: the low-contrast top of an obstacle against the road. May be added to a
+    /// --geometry bundle's flags (the floor changes neither the layers nor the memory).
+    #[arg(long, conflicts_with = "plain_edges")]
+    pub fused_floor: bool,
     /// The nearest region R_1 also covers the training frames' drivable area (free-space
     /// label) from its top row down, not only the training obstacles: an obstacle can stand
     /// anywhere on the road, also where no training obstacle stood. Farther regions are
@@ -103,6 +109,7 @@ pub fn run(args: Args) -> Result<()> {
         plain_edges: args.plain_edges,
         ucm_contours: args.ucm,
         ucm_affinity: args.ucm_affinity,
+        fused_floor: args.fused_floor,
         layer_prior: args.layer_prior,
         near_road: args.near_road,
         geometry: args.geometry.clone(),

@@ -598,6 +598,11 @@ impl Run<'_> {
             } else {
                 occlusion_of_scores(self.cfg.occlusion_blend, &fused, &edge_id, &scores)
             };
+            let o = if self.models.config.fused_floor {
+                o.iter().zip(&l.fused.v).map(|(&o, &f)| o.max(f)).collect()
+            } else {
+                o
+            };
             l.regions = regions;
             l.labels = labels;
             l.edge_id = edge_id;

@@ -52,6 +52,8 @@ pub struct TrainParams {
     /// With `ucm_contours`: the UCM's boundary strength is `1 − A_st` from the edge forest's
     /// leaf segmentations (CONF flags bit 2).
     pub ucm_affinity: bool,
+    /// The occlusion map floored by the fused edges (CONF flags bit 3).
+    pub fused_floor: bool,
     /// Ridge penalty of the occlusion classifier.
     pub ridge_gamma: f64,
     /// Regression forest.
@@ -94,6 +96,7 @@ impl Default for TrainParams {
             plain_edges: false,
             ucm_contours: false,
             ucm_affinity: false,
+            fused_floor: false,
             ridge_gamma: 1.0,
             forest: regressor::ForestParams::default(),
             prior_bands: 3,
@@ -220,6 +223,7 @@ fn learn_geometry(
     conf.plain_edges = params.plain_edges;
     conf.ucm_contours = params.ucm_contours;
     conf.ucm_affinity = params.ucm_contours && params.ucm_affinity;
+    conf.fused_floor = params.fused_floor && !params.plain_edges;
     let mut conf_bytes = vec![0u8; 128];
     let n = conf.encode(&mut conf_bytes).context("encoding CONF")?;
     conf_bytes.truncate(n);
@@ -318,7 +322,23 @@ pub fn train(
         );
     }
     let (conf, conf_bytes, prior_bytes) = match &params.geometry {
-        Some(g) => geometry_of(g, w, h)?,
+        Some(g) => {
+            let (mut conf, mut conf_bytes, prior) = geometry_of(g, w, h)?;
+            if params.fused_floor && conf.plain_edges {
+                bail!(
+                    "{}: a plain-edges bundle has no occlusion map to floor",
+                    g.display()
+                );
+            }
+            if params.fused_floor && !conf.fused_floor {
+                // The one flag that may be added to a copied geometry: it changes neither
+                // the layers nor the scratch.
+                conf.fused_floor = true;
+                let n = conf.encode(&mut conf_bytes).context("encoding CONF")?;
+                conf_bytes.truncate(n);
+            }
+            (conf, conf_bytes, prior)
+        }
         None => {
             let road = if params.near_road {
                 layers::road_rows(gts.iter().map(|g| &g.labels), h)
