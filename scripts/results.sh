@@ -2,18 +2,20 @@
 # Regenerates docs/results.md (issue "multi-layer obstacle pipeline", section Show) in one
 # command: `bash scripts/results.sh`. Everything is deterministic for the settings below.
 #
-#   benchmark: tod synth, default scene config, seed 1, 48 train / 96 test frames at
+#   benchmark: tod synth, default scene config, seed 1, 192 train / 96 test frames at
 #              2048x1024 (test scenes are disjoint from training scenes)
 #   models:    Ours@1..Ours@4 (tod train --layers K --ucm: the release blend with the
 #              ultrametric contour map, every layer at the frame's scale), the baseline (one layer, plain fused
 #              edges, no superpixels or occlusion classifier, same Edge Boxes and regressor),
 #              and the variants (farthest layer upscaled, release fusion, no UCM, nearest layer
-#              at half scale, and that with the per-layer size prior: the shipped
-#              models/tod-default.todm; and that with the UCM by affinity),
+#              at half scale, and that with the per-layer size prior; that with the UCM
+#              by affinity, and with the fused floor; Ours@1 with the fused floor), and the
+#              shipped models/tod-default.todm: the per-layer-prior variant trained on the
+#              first 48 training frames (--limit 48),
 #              all with the edge forest of $EDGES
 #   runs:      tod detect (fixed point) on the test split, Ours@4 also with --float, the
 #              real road frame, tod eval, tod results-table, tod bench
-# Takes about 30-40 minutes on the 2-core development machine. Intermediate files go to
+# Takes about an hour on the 2-core development machine. Intermediate files go to
 # $OUT (default out/results); docs/results.md and docs/results-*.png are overwritten.
 #
 # `bash scripts/results.sh --reuse` keeps the bundles, detections and evaluations already in
@@ -27,9 +29,11 @@ if [ "${1:-}" = "--reuse" ]; then REUSE=1; fi
 OUT=${OUT:-out/results}
 EDGES=${EDGES:-models/edges-bsds-small.todm}
 REAL=${REAL:-../shared/data/road-frames/01_Hanns_Klemm_Str_45_000000_000270_leftImg8bit.jpg}
-# 96 test frames (about 140 instances): on 24, one instance moved a band's recall by 0.04-0.14.
-# The training frames, and the first 24 test frames, are those of the 24-frame set.
-SEED=1 TRAIN=48 TEST=96
+# 96 test frames (168 instances): on 24, one instance moved a band's recall by 0.04-0.14.
+# 192 training frames: with 48, R_1 (the box of every training obstacle) left a third of the
+# near road unsearched. The first 48 training frames and the first 24 test frames are those
+# of the earlier 48/24 set; the test frames are the same for any TRAIN.
+SEED=1 TRAIN=192 TEST=96
 cargo build --release -q -p tod-host
 tod=target/release/tod
 mkdir -p "$OUT"
@@ -86,6 +90,9 @@ train ours4-noucm --layers 4
 train ours4-half --layers 4 --shifts -1,0,0,0 --ucm
 train ours4-lp --layers 4 --shifts -1,0,0,0 --ucm --layer-prior
 train ours4-aff --layers 4 --shifts -1,0,0,0 --ucm --ucm-affinity --layer-prior
+train ours4-floor --layers 4 --shifts -1,0,0,0 --ucm --layer-prior --fused-floor
+train ours1-floor --layers 1 --ucm --fused-floor
+train shipped --layers 4 --shifts -1,0,0,0 --ucm --layer-prior --limit 48
 for k in 1 2 3 4; do evaluate "ours$k" "ours$k"; done
 evaluate baseline baseline
 evaluate ours4-up ours4-up
@@ -94,6 +101,9 @@ evaluate ours4-noucm ours4-noucm
 evaluate ours4-half ours4-half
 evaluate ours4-lp ours4-lp
 evaluate ours4-aff ours4-aff
+evaluate ours4-floor ours4-floor
+evaluate ours1-floor ours1-floor
+evaluate shipped shipped
 evaluate ours4-float ours4 --float
 evaluate ours4-proposals ours4 --boxes proposals
 evaluate baseline-proposals baseline --boxes proposals
@@ -103,6 +113,7 @@ fi
 RAYON_NUM_THREADS=1 $tod bench --model "$OUT/ours4.todm" --runs 2 | tee "$OUT/bench.txt"
 RAYON_NUM_THREADS=1 $tod bench --model "$OUT/ours4-half.todm" --runs 2 | tee "$OUT/bench-half.txt"
 RAYON_NUM_THREADS=1 $tod bench --model "$OUT/ours4-lp.todm" --runs 2 | tee "$OUT/bench-lp.txt"
+RAYON_NUM_THREADS=1 $tod bench --model "$OUT/shipped.todm" --runs 2 | tee "$OUT/bench-shipped.txt"
 
 runs=()
 for k in 1 2 3 4; do runs+=(--run "Ours@$k=$OUT/eval-ours$k"); done
@@ -119,6 +130,9 @@ $tod results-table --run "Ours@4=$OUT/eval-ours4" \
   --run "Ours@4, nearest layer at half scale (--shifts -1,0,0,0)=$OUT/eval-ours4-half" \
   --run "Ours@4, nearest layer at half scale, per-layer size prior (--shifts -1,0,0,0 --layer-prior)=$OUT/eval-ours4-lp" \
   --run "the same, UCM by the forest's affinities (--ucm-affinity)=$OUT/eval-ours4-aff" \
+  --run "Ours@4, half scale, per-layer prior, fused floor (--fused-floor)=$OUT/eval-ours4-floor" \
+  --run "Ours@4, half scale, per-layer prior, first 48 training frames (the shipped bundle)=$OUT/eval-shipped" \
+  --run "Ours@1, fused floor (--layers 1 --fused-floor)=$OUT/eval-ours1-floor" \
   --out "$OUT/variant-tables.md" --force
 
 cp "$OUT/eval-ours4/roc.png" docs/results-roc-ours4.png
@@ -145,9 +159,9 @@ fi
   fi
   echo "(configs/synth-default.toml), seed $SEED, $TRAIN training and $TEST test frames at"
   echo "2048x1024; test scenes never appear in training. Edge forest: \`$EDGES\`."
-  if cmp -s "$OUT/ours4-lp.todm" models/tod-default.todm; then
+  if cmp -s "$OUT/shipped.todm" models/tod-default.todm; then
     echo "The shipped \`models/tod-default.todm\` is byte-identical to the bundle trained here as"
-    echo "\"Ours@4, nearest layer at half scale, per-layer size prior\"."
+    echo "\"Ours@4, half scale, per-layer prior, first 48 training frames\" (\`--limit 48\`)."
   else
     echo "The shipped \`models/tod-default.todm\` differs from every bundle trained here."
   fi
@@ -186,11 +200,18 @@ fi
   grep -E "^(shared|L1 |frame |scratch|then, |or, for)" "$OUT/bench-half.txt"
   echo '```'
   echo
-  echo "That variant with the per-layer size prior (\`--shifts -1,0,0,0 --layer-prior\`, the"
-  echo "shipped \`models/tod-default.todm\`), same frame:"
+  echo "That variant with the per-layer size prior (\`--shifts -1,0,0,0 --layer-prior\`), same"
+  echo "frame:"
   echo
   echo '```'
   cat "$OUT/bench-lp.txt"
+  echo '```'
+  echo
+  echo "The same configuration trained on the first 48 training frames (smaller regions and size"
+  echo "limits: the shipped \`models/tod-default.todm\`), same frame:"
+  echo
+  echo '```'
+  cat "$OUT/bench-shipped.txt"
   echo '```'
   echo
   echo "## Training layers and times"
@@ -199,6 +220,7 @@ fi
   for k in 1 2 3 4; do echo "Ours@$k:"; grep -E "layer|trained|classifier" "$OUT/ours$k.train.txt"; done
   echo "Ours@4, nearest layer at half scale:"; grep -E "layer|trained|classifier" "$OUT/ours4-half.train.txt"
   echo "Ours@4, nearest layer at half scale, per-layer size prior:"; grep -E "layer|trained|classifier" "$OUT/ours4-lp.train.txt"
+  echo "The same on the first 48 training frames (the shipped bundle):"; grep -E "layer|trained|classifier" "$OUT/shipped.train.txt"
   cat "$OUT/times.txt"
   echo '```'
   echo
