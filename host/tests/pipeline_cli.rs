@@ -383,3 +383,41 @@ fn geometry_is_copied_from_a_bundle() {
     ]);
     assert!(e.contains("CONF") && e.contains(EDGES), "{e}");
 }
+
+#[test]
+fn fused_floor_may_be_added_to_a_copied_geometry() {
+    let (data, bundle) = fixture();
+    let out = temp("geo-floor").with_extension("todm");
+    tod(&[
+        "train",
+        "--dataset",
+        s(data),
+        "--split",
+        "test",
+        "--out",
+        s(&out),
+        "--edges",
+        EDGES,
+        "--geometry",
+        s(bundle),
+        "--fused-floor",
+        "--trees",
+        "3",
+    ]);
+    let (a, b) = (std::fs::read(bundle).unwrap(), std::fs::read(&out).unwrap());
+    let (a, b) = (Bundle::parse(&a).unwrap(), Bundle::parse(&b).unwrap());
+    let (ca, cb) = (a.section(*b"CONF").unwrap(), b.section(*b"CONF").unwrap());
+    // Only the flag byte differs, by the floor's bit; the size prior is the same.
+    assert_eq!(ca.len(), cb.len());
+    assert_eq!(ca[22] & tod_core::config::FLAG_FUSED_FLOOR, 0);
+    for (i, (x, y)) in ca.iter().zip(cb).enumerate() {
+        if i == 22 {
+            assert_eq!(*y, *x | tod_core::config::FLAG_FUSED_FLOOR);
+        } else {
+            assert_eq!(x, y, "CONF byte {i}");
+        }
+    }
+    assert_eq!(a.section(*b"SPRI").unwrap(), b.section(*b"SPRI").unwrap());
+    let conf = tod_core::config::PipelineConfig::parse(cb).unwrap();
+    assert!(conf.fused_floor && !conf.plain_edges);
+}
