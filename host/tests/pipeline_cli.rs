@@ -327,11 +327,12 @@ fn bad_input_names_the_cause() {
     assert!(e.contains("--force"), "{e}");
 }
 
-#[test]
-fn geometry_is_copied_from_a_bundle() {
+/// Retrains the fixture's bundle on its test split with `--geometry` (3 trees, `extra`
+/// flags added); returns the fixture's bundle and the new one, as bytes.
+fn retrain_on_geometry(tag: &str, extra: &[&str]) -> (Vec<u8>, Vec<u8>) {
     let (data, bundle) = fixture();
-    let out = temp("geo").with_extension("todm");
-    tod(&[
+    let out = temp(tag).with_extension("todm");
+    let mut args = vec![
         "train",
         "--dataset",
         s(data),
@@ -345,8 +346,16 @@ fn geometry_is_copied_from_a_bundle() {
         s(bundle),
         "--trees",
         "3",
-    ]);
-    let (a, b) = (std::fs::read(bundle).unwrap(), std::fs::read(&out).unwrap());
+    ];
+    args.extend_from_slice(extra);
+    tod(&args);
+    (std::fs::read(bundle).unwrap(), std::fs::read(&out).unwrap())
+}
+
+#[test]
+fn geometry_is_copied_from_a_bundle() {
+    let (data, _) = fixture();
+    let (a, b) = retrain_on_geometry("geo", &[]);
     let (a, b) = (Bundle::parse(&a).unwrap(), Bundle::parse(&b).unwrap());
     for tag in [*b"CONF", *b"SPRI", *b"EDGF"] {
         assert_eq!(a.section(tag).unwrap(), b.section(tag).unwrap(), "{tag:?}");
@@ -386,25 +395,7 @@ fn geometry_is_copied_from_a_bundle() {
 
 #[test]
 fn fused_floor_may_be_added_to_a_copied_geometry() {
-    let (data, bundle) = fixture();
-    let out = temp("geo-floor").with_extension("todm");
-    tod(&[
-        "train",
-        "--dataset",
-        s(data),
-        "--split",
-        "test",
-        "--out",
-        s(&out),
-        "--edges",
-        EDGES,
-        "--geometry",
-        s(bundle),
-        "--fused-floor",
-        "--trees",
-        "3",
-    ]);
-    let (a, b) = (std::fs::read(bundle).unwrap(), std::fs::read(&out).unwrap());
+    let (a, b) = retrain_on_geometry("geo-floor", &["--fused-floor"]);
     let (a, b) = (Bundle::parse(&a).unwrap(), Bundle::parse(&b).unwrap());
     let (ca, cb) = (a.section(*b"CONF").unwrap(), b.section(*b"CONF").unwrap());
     // Only the flag byte differs, by the floor's bit; the size prior is the same.
