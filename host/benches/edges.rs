@@ -2,6 +2,10 @@
 //! at BSDS size (481x321) and Mpixel/s at Lost and Found size (2048x1024), with the shipped
 //! trained forest (`models/edges-bsds.todm`, 8 trees, 4 evaluated per location) and a
 //! synthetic forest of 8 full trees of depth 12. Not a test: nothing asserts a time.
+//!
+//! The `bsds-100007` group runs the trained forest on a real BSDS500 test image (read from
+//! `../shared/data/bsds500`, skipped with a note when that folder is absent), unthinned too:
+//! the case `scripts/opencv-edges.sh` times in OpenCV with the same trees.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
@@ -95,6 +99,49 @@ fn bench(c: &mut Criterion) {
             black_box(c.reg.len());
         })
     });
+    g.finish();
+    real_image(c, &models[1].1);
+}
+
+/// A BSDS500 test image, read when the shared data folder is present.
+const BSDS_IMAGE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../shared/data/bsds500/images/test/100007.jpg"
+);
+
+/// The trained forest on a real image, thinned and unthinned, at sharpening 0, 1 and 2.
+fn real_image(c: &mut Criterion, model: &EdgeForestModel<'_>) {
+    let img = match image::open(BSDS_IMAGE) {
+        Ok(img) => img.to_rgb8(),
+        Err(e) => {
+            eprintln!("{BSDS_IMAGE}: {e}; the bsds-100007 group is skipped");
+            return;
+        }
+    };
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let rgb: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+    let view = ImageView::new(&rgb, w, h).expect("view");
+    let mut g = c.benchmark_group("edges");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(1));
+    for sharpen in [0u8, 1, 2] {
+        for thin in [true, false] {
+            let cfg = EdgeConfig {
+                sharpen,
+                thin,
+                ..EdgeConfig::default()
+            };
+            let mut scratch = vec![0u8; detect_scratch_len(&cfg, w, h)];
+            let mut out = vec![0u16; w * h];
+            let tag = if thin { "" } else { "-unthinned" };
+            g.bench_function(format!("trained/bsds-100007/sharpen{sharpen}{tag}"), |b| {
+                b.iter(|| {
+                    detect(model, &cfg, view, &mut scratch, &mut out).expect("detects");
+                    black_box(&out);
+                })
+            });
+        }
+    }
     g.finish();
 }
 
