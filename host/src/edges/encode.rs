@@ -102,13 +102,71 @@ pub fn check(forest: &EdgeForest) -> Result<()> {
     Ok(())
 }
 
-/// The `EDGF` section bytes of `forest`.
+/// Levels of child pairs laid out together by [`block_layout`].
+pub const BLOCK_LEVELS: usize = 3;
+
+/// The nodes of `tree` (root first) in the order the encoder writes them: blocks of
+/// [`BLOCK_LEVELS`] levels, each block's child pairs breadth first, and the blocks below a
+/// block's last level depth first, left to right. A walk then reads a few neighbouring cache
+/// lines per block instead of one line per level, as in the trainer's breadth-first order:
+/// on the shipped forest the edge detector is 4-8 % faster, with the same leaves everywhere
+/// (`docs/edges.md`). Child indices are renumbered; every node still comes before its
+/// children, and siblings stay adjacent. The order depends only on the tree's shape, so laying
+/// out a laid-out tree changes nothing. A tree with nodes no walk reaches is kept as it is.
+pub fn block_layout(tree: &[Node]) -> Vec<Node> {
+    let left_of = |i: u32| match tree.get(i as usize) {
+        Some(Node::Split { left, .. }) => Some(*left),
+        _ => None,
+    };
+    let mut order = vec![0u32];
+    let mut roots = vec![0u32];
+    while let Some(root) = roots.pop() {
+        let mut level = vec![root];
+        for _ in 0..BLOCK_LEVELS {
+            let mut next = Vec::with_capacity(2 * level.len());
+            for &n in &level {
+                if let Some(l) = left_of(n) {
+                    order.extend([l, l + 1]);
+                    next.extend([l, l + 1]);
+                }
+            }
+            level = next;
+        }
+        // Pushed right to left, so the leftmost block below is laid out first.
+        roots.extend(level.iter().rev().filter(|&&n| left_of(n).is_some()));
+    }
+    if tree.is_empty() || order.len() != tree.len() {
+        return tree.to_vec();
+    }
+    let mut new_index = vec![0u32; tree.len()];
+    for (new, &old) in order.iter().enumerate() {
+        new_index[old as usize] = new as u32;
+    }
+    order
+        .iter()
+        .map(|&old| match tree[old as usize] {
+            Node::Split {
+                feature,
+                threshold,
+                left,
+            } => Node::Split {
+                feature,
+                threshold,
+                left: new_index[left as usize],
+            },
+            leaf => leaf,
+        })
+        .collect()
+}
+
+/// The `EDGF` section bytes of `forest`, each tree in [`block_layout`] order.
 pub fn encode(forest: &EdgeForest) -> Result<Vec<u8>> {
     check(forest)?;
+    let trees: Vec<Vec<Node>> = forest.trees.iter().map(|t| block_layout(t)).collect();
     let s = &forest.shape;
     let g = usize::from(s.out);
-    let t = forest.trees.len();
-    let nodes: usize = forest.trees.iter().map(Vec::len).sum();
+    let t = trees.len();
+    let nodes: usize = trees.iter().map(Vec::len).sum();
     let leaves = forest.leaves.len();
     let pool: usize = forest
         .leaves
@@ -148,13 +206,13 @@ pub fn encode(forest: &EdgeForest) -> Result<Vec<u8>> {
     // Tree starts.
     let mut start = 0usize;
     p32(&mut out, 0);
-    for tree in &forest.trees {
+    for tree in &trees {
         start += tree.len();
         p32(&mut out, u32_of(start, "node index")?);
     }
     // Nodes, child indices made absolute.
     let mut base = 0usize;
-    for tree in &forest.trees {
+    for tree in &trees {
         for node in tree {
             let (a, thr, child) = match *node {
                 Node::Leaf(l) => (l, 0i32, 0u32),
@@ -213,6 +271,74 @@ pub fn write_bundle(forest: &EdgeForest, path: &Path) -> Result<()> {
 mod tests {
     use super::*;
     use crate::edges::model::{ForestShape, Leaf};
+
+    /// A random tree in the trainer's breadth-first order: each node splits with probability
+    /// `p` while the tree is below `max` nodes; leaves numbered in order.
+    fn random_tree(rng: &mut crate::rng::Rng, p: f64, max: usize) -> Vec<Node> {
+        let mut nodes = vec![Node::Leaf(0)];
+        let mut k = 0;
+        let mut leaves = 0;
+        while k < nodes.len() {
+            if nodes.len() + 2 <= max && rng.chance(p) {
+                nodes[k] = Node::Split {
+                    feature: rng.below(64) as u32,
+                    threshold: rng.below(100) as i32,
+                    left: nodes.len() as u32,
+                };
+                nodes.extend([Node::Leaf(0), Node::Leaf(0)]);
+            } else {
+                nodes[k] = Node::Leaf(leaves);
+                leaves += 1;
+            }
+            k += 1;
+        }
+        nodes
+    }
+
+    /// The leaf a walk reaches when feature `f` has value `values[f]`.
+    fn walk(tree: &[Node], values: &[i32]) -> u32 {
+        let mut i = 0;
+        loop {
+            match tree[i] {
+                Node::Leaf(l) => return l,
+                Node::Split {
+                    feature,
+                    threshold,
+                    left,
+                } => {
+                    let go_right = values[feature as usize] >= threshold;
+                    i = left as usize + usize::from(go_right);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn block_layout_keeps_every_walk_and_is_idempotent() {
+        let mut rng = crate::rng::Rng::new(11);
+        let mut reordered = 0;
+        for case in 0..200 {
+            let tree = random_tree(&mut rng, 0.5 + 0.45 * f64::from(case % 3) / 2.0, 400);
+            let laid = block_layout(&tree);
+            assert_eq!(laid.len(), tree.len());
+            assert_eq!(block_layout(&laid), laid, "case {case}: not idempotent");
+            reordered += usize::from(laid != tree);
+            for (i, n) in laid.iter().enumerate() {
+                if let Node::Split { left, .. } = n {
+                    assert!(*left as usize > i && (*left as usize) + 1 < laid.len());
+                }
+            }
+            for _ in 0..50 {
+                let values: Vec<i32> = (0..64).map(|_| rng.below(100) as i32).collect();
+                assert_eq!(walk(&laid, &values), walk(&tree, &values), "case {case}");
+            }
+        }
+        // Trees of more than three levels are laid out differently from breadth first.
+        assert!(reordered > 50, "only {reordered} of 200 trees reordered");
+        // A node no walk reaches keeps the tree as it is.
+        let orphan = vec![Node::Leaf(0), Node::Leaf(1), Node::Leaf(2)];
+        assert_eq!(block_layout(&orphan), orphan);
+    }
 
     /// One tree: a root split on feature 5 into two leaves.
     fn tiny() -> EdgeForest {
