@@ -135,80 +135,24 @@ pub fn cut(map: &[u16], base: Rect, rect: Rect, out: &mut [u16]) -> Result<(), E
 /// Scales a map so that its maximum is 65535 (rounded; an all-zero map stays zero) and
 /// returns the maximum before scaling. The result is **Q0.16** whatever the input format.
 ///
-/// Each value becomes `(v · 65535 + ⌊max/2⌋) / max`, the division done by [`Divider`] (the
+/// Each value becomes `(v · 65535 + ⌊max/2⌋) / max`, the division done by [`crate::divider::Divider`] (the
 /// same integers; a division per pixel was a measurable part of the frame).
 pub fn normalise_max(map: &mut [u16]) -> u16 {
     let max = map.iter().copied().max().unwrap_or(0);
-    if max > 1 && max < 65535 {
+    if max < 65535 {
         let m = u32::from(max);
-        let d = Divider::new(m);
-        for v in map.iter_mut() {
-            *v = d.div(u32::from(*v) * 65535 + m / 2) as u16;
-        }
-    } else if max == 1 {
-        for v in map.iter_mut() {
-            *v *= 65535;
+        if let Some(d) = crate::divider::Divider::new(m) {
+            for v in map.iter_mut() {
+                *v = d.div(u32::from(*v) * 65535 + m / 2) as u16;
+            }
         }
     }
     max
 }
 
-/// Division of 32-bit numerators by a fixed divisor `d ≥ 2` with a multiplication and two
-/// shifts (Granlund and Montgomery, "Division by invariant integers using multiplication",
-/// 1994, the round-up method with an added correction): with `l = ⌈log2 d⌉` and
-/// `mul = ⌊2^32 · (2^l − d) / d⌋ + 1` (below 2^32), `t = (n · mul) >> 32` and
-/// `⌊n / d⌋ = (t + ((n − t) >> 1)) >> (l − 1)` for every `n < 2^32`.
-#[derive(Clone, Copy, Debug)]
-pub struct Divider {
-    mul: u32,
-    shift: u32,
-}
-
-impl Divider {
-    /// The divider of `d`; `d` below 2 is taken as 2 (callers divide by 1 without it).
-    pub fn new(d: u32) -> Self {
-        let d = d.max(2);
-        let l = 32 - (d - 1).leading_zeros();
-        let mul = ((((1u64 << l) - u64::from(d)) << 32) / u64::from(d) + 1) as u32;
-        Self { mul, shift: l - 1 }
-    }
-
-    /// `⌊n / d⌋`.
-    #[inline(always)]
-    pub fn div(&self, n: u32) -> u32 {
-        let t = ((u64::from(n) * u64::from(self.mul)) >> 32) as u32;
-        (t + ((n - t) >> 1)) >> self.shift
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn divider_is_the_exact_quotient() {
-        // Every divisor normalise_max uses with every value it can meet (v ≤ max), whole for
-        // divisors up to 4096 and at both ends and on a stride above; then extreme numerators
-        // of other divisors.
-        for m in 2u32..65535 {
-            let d = Divider::new(m);
-            let check = |v: u32| {
-                let n = v * 65535 + m / 2;
-                assert_eq!(d.div(n), n / m, "{n} / {m}");
-            };
-            if m <= 4096 {
-                (0..=m).for_each(check);
-            } else {
-                (0..64).chain(m - 64..=m).chain((0..m).step_by(97)).for_each(check);
-            }
-        }
-        for m in [2u32, 3, 7, 641, 65535, 65536, 1 << 20, 0x7fff_ffff, u32::MAX] {
-            let d = Divider::new(m);
-            for n in [0u32, 1, m - 1, m, m.wrapping_add(1), u32::MAX - 1, u32::MAX] {
-                assert_eq!(d.div(n), n / m, "{n} / {m}");
-            }
-        }
-    }
 
     #[test]
     fn normalise_max_scales_to_the_full_range() {

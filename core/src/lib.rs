@@ -33,6 +33,7 @@ pub mod channels;
 pub mod config;
 pub mod crc32;
 pub mod detector;
+pub mod divider;
 pub mod edge_forest;
 pub mod error;
 pub mod fusion;

@@ -233,6 +233,10 @@ fn vertical<const R: usize>(rows: &[&[u32]; 9], norm: u32, out: &mut [u16]) {
 fn passes_running(src: ImageView<'_, u16>, r: usize, tmp: &mut [u32], dst: &mut [u16]) {
     let (w, h) = (src.width(), src.height());
     let norm = ((r + 1) * (r + 1) * (r + 1) * (r + 1)) as u32;
+    // A sum is at most 65535 · norm, and norm ≤ (MAX_RADIUS + 1)^4, so sum + norm/2 < 2^32.
+    let Some(div) = crate::divider::Divider::new(norm) else {
+        return;
+    };
     // Horizontally filtered rows (ring of r + 2, rows y − 1 ..= y + r), box sums of them
     // (ring of r + 1), and the two running sums per column.
     let (hring, rest) = tmp.split_at_mut((r + 2) * w);
@@ -283,7 +287,7 @@ fn passes_running(src: ImageView<'_, u16>, r: usize, tmp: &mut [u32], dst: &mut 
         if let Some(y) = i.checked_sub(r + 1) {
             if let Some(out) = dst.get_mut(y * w..(y + 1) * w) {
                 for (o, &t) in out.iter_mut().zip(acc_t.iter()) {
-                    *o = ((t + norm / 2) / norm) as u16;
+                    *o = div.div(t + norm / 2) as u16;
                 }
             }
         }
