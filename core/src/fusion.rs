@@ -135,8 +135,8 @@ pub fn cut(map: &[u16], base: Rect, rect: Rect, out: &mut [u16]) -> Result<(), E
 /// Scales a map so that its maximum is 65535 (rounded; an all-zero map stays zero) and
 /// returns the maximum before scaling. The result is **Q0.16** whatever the input format.
 ///
-/// Each value becomes `(v · 65535 + ⌊max/2⌋) / max`, the division done by [`crate::divider::Divider`] (the
-/// same integers; a division per pixel was a measurable part of the frame).
+/// Each value becomes `(v · 65535 + ⌊max/2⌋) / max`, divided by [`crate::divider::Divider`]:
+/// the same integers as a division per pixel, which was a measurable part of the frame.
 pub fn normalise_max(map: &mut [u16]) -> u16 {
     let max = map.iter().copied().max().unwrap_or(0);
     if max < 65535 {
