@@ -7,9 +7,9 @@
 //! What carries over:
 //! - Feature ids need no change: both lay a patch out channel by channel, column-major inside
 //!   the channel, and number the self-similarity pairs the same way on the same 5x5 grid.
-//! - Thresholds are converted from the core's integer formats to real units: LUV (channels
-//!   0-2) / 65536, gradient magnitude and histograms (3-12) / 2048, the scales of the float
-//!   reference (`host/src/reference/edges.rs`). A pairwise feature has its channel's scale.
+//! - Thresholds are converted from the core's integer formats to real units by the float
+//!   reference's channel scales (`host/src/reference/edges.rs`: LUV / 65536, gradient
+//!   magnitude and histograms / 2048); a pairwise feature has its channel's scale.
 //! - OpenCV reads one node count for every tree, so shorter trees are padded with leaves no
 //!   walk reaches.
 //! - Only band 0 of each leaf is written: OpenCV has no sharpening, so it votes like the core
@@ -19,29 +19,9 @@ use anyhow::{bail, Context, Result};
 use std::fmt::Write as _;
 use tod_core::bundle::Bundle;
 use tod_core::channels::CHANNELS;
-use tod_core::edge_forest::features::{PAIRS, PATCH, PIXEL_FEATURES};
 use tod_core::edge_forest::model::EdgeForestModel;
 use tod_host::edges::model::Node;
-use tod_host::reference::edges::forest_of_model;
-
-/// Real value of one unit of channel `z` in the core's formats.
-fn unit(z: usize) -> f64 {
-    if z < 3 {
-        1.0 / 65536.0
-    } else {
-        1.0 / 2048.0
-    }
-}
-
-/// Channel a feature id reads.
-fn channel_of(feature: u32) -> usize {
-    let f = feature as usize;
-    if f < PIXEL_FEATURES {
-        f / (PATCH * PATCH)
-    } else {
-        (f - PIXEL_FEATURES) / PAIRS
-    }
-}
+use tod_host::reference::edges::{channel_scale, feature_channel, forest_of_model};
 
 /// One YAML list item holding a flow sequence.
 fn item<T: std::fmt::Display>(out: &mut String, values: impl Iterator<Item = T>) {
@@ -93,7 +73,9 @@ fn main() -> Result<()> {
                     // counted from the tree's root: the core's left child is `left`.
                     c.push(left + 1);
                     f.push(*feature);
-                    t.push(f64::from(*threshold) * unit(channel_of(*feature)));
+                    t.push(
+                        f64::from(*threshold) / channel_scale(feature_channel(*feature as usize)),
+                    );
                 }
                 Some(Node::Leaf(leaf)) => {
                     c.push(0);

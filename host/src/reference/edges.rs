@@ -28,7 +28,7 @@ pub fn channel_scale(z: usize) -> f64 {
 }
 
 /// Channel of feature `f`.
-fn feature_channel(f: usize) -> usize {
+pub fn feature_channel(f: usize) -> usize {
     match tap(f) {
         Some(Tap::Pixel { z, .. }) | Some(Tap::Pair { z, .. }) => z as usize,
         None => 0,
