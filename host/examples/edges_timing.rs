@@ -2,10 +2,12 @@
 //! first so only `tod_core::edge_forest::detect` is timed (the per-image figure beside
 //! OpenCV's in `docs/edges.md`, "Against OpenCV").
 //!
-//! `cargo run --release --example edges_timing -- MODEL.todm FOLDER SHARPEN thin|unthinned [RUNS]`
+//! `cargo run --release --example edges_timing -- MODEL.todm[,MODEL2.todm...] FOLDER SHARPEN thin|unthinned [RUNS]`
 //!
-//! Each image is detected RUNS times (default 3) and its fastest run kept; prints the mean and
-//! the median of those over the folder's .jpg/.png files.
+//! Each image is detected RUNS times (default 3) per model and its fastest run kept; prints
+//! the mean and the median of those over the folder's .jpg/.png files, a line per model.
+//! With several models the runs alternate between them image by image, so that the VM's
+//! drifts in speed (10-20 % from minute to minute here) fall on every model alike.
 
 use anyhow::{bail, Context, Result};
 use std::time::Instant;
@@ -16,12 +18,22 @@ use tod_core::ImageView;
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.len() < 4 {
-        bail!("usage: edges_timing MODEL.todm FOLDER SHARPEN thin|unthinned [RUNS]");
+        bail!(
+            "usage: edges_timing MODEL.todm[,MODEL2.todm...] FOLDER SHARPEN thin|unthinned [RUNS]"
+        );
     }
-    let bytes = std::fs::read(&args[0]).with_context(|| format!("{}: cannot read", args[0]))?;
-    let bundle = Bundle::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args[0]))?;
-    let model =
-        EdgeForestModel::from_bundle(&bundle).map_err(|e| anyhow::anyhow!("{}: {e}", args[0]))?;
+    let names: Vec<&str> = args[0].split(',').collect();
+    let files = names
+        .iter()
+        .map(|n| std::fs::read(n).with_context(|| format!("{n}: cannot read")))
+        .collect::<Result<Vec<_>>>()?;
+    let mut models = Vec::with_capacity(files.len());
+    for (bytes, name) in files.iter().zip(&names) {
+        let bundle = Bundle::parse(bytes).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        let model =
+            EdgeForestModel::from_bundle(&bundle).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        models.push(model);
+    }
     let sharpen: u8 = args[2].parse().context("SHARPEN")?;
     let thin = match args[3].as_str() {
         "thin" => true,
@@ -46,7 +58,7 @@ fn main() -> Result<()> {
     if paths.is_empty() {
         bail!("{}: no .jpg or .png images", args[1]);
     }
-    let mut times = Vec::with_capacity(paths.len());
+    let mut times = vec![Vec::with_capacity(paths.len()); models.len()];
     for p in &paths {
         let img = tod_host::imageio::read_rgb8(p, None)?;
         let (w, h) = (img.width() as usize, img.height() as usize);
@@ -54,27 +66,37 @@ fn main() -> Result<()> {
         let view = ImageView::new(&rgb, w, h).map_err(|e| anyhow::anyhow!("{e}"))?;
         let mut scratch = vec![0u8; detect_scratch_len(&cfg, w, h)];
         let mut out = vec![0u16; w * h];
-        // A warm-up run, then the fastest of `runs`.
-        detect(&model, &cfg, view, &mut scratch, &mut out)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-        let mut best = f64::INFINITY;
-        for _ in 0..runs.max(1) {
+        let mut run = |model: &EdgeForestModel<'_>| -> Result<f64> {
             let t = Instant::now();
-            detect(&model, &cfg, view, &mut scratch, &mut out)
+            detect(model, &cfg, view, &mut scratch, &mut out)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-            best = best.min(t.elapsed().as_secs_f64());
+            Ok(t.elapsed().as_secs_f64())
+        };
+        // A warm-up run of each model, then the fastest of `runs`, the models in turn.
+        for model in &models {
+            run(model)?;
         }
-        times.push(best * 1e3);
+        let mut best = vec![f64::INFINITY; models.len()];
+        for _ in 0..runs.max(1) {
+            for (b, model) in best.iter_mut().zip(&models) {
+                *b = b.min(run(model)?);
+            }
+        }
+        for (t, b) in times.iter_mut().zip(best) {
+            t.push(b * 1e3);
+        }
     }
-    let mean = times.iter().sum::<f64>() / times.len() as f64;
-    times.sort_by(f64::total_cmp);
-    let median = times[times.len() / 2];
-    println!(
-        "{} images, sharpen {sharpen}, {}: fastest of {runs} per image, mean {mean:.1} ms \
-         ({:.1} frames/s), median {median:.1} ms",
-        times.len(),
-        if thin { "thinned" } else { "unthinned" },
-        1e3 / mean
-    );
+    for (name, mut t) in names.iter().zip(times) {
+        let mean = t.iter().sum::<f64>() / t.len() as f64;
+        t.sort_by(f64::total_cmp);
+        let median = t[t.len() / 2];
+        println!(
+            "{name}: {} images, sharpen {sharpen}, {}: fastest of {runs} per image, mean {mean:.1} ms \
+             ({:.1} frames/s), median {median:.1} ms",
+            t.len(),
+            if thin { "thinned" } else { "unthinned" },
+            1e3 / mean
+        );
+    }
     Ok(())
 }
