@@ -13,7 +13,7 @@ use tod_firmware_sim::frame_loop::frame_from_raw;
 use tod_firmware_sim::pipeline::Clock;
 use tod_firmware_sim::{M4_FRAME, M4_SCRATCH};
 
-/// The bundle trained for this frame size (`firmware-sim/models/README.md`; 944 KB, fits
+/// The bundle trained for this frame size (`firmware-sim/models/README.md`; 948 KB, fits
 /// the board's 4 MiB code SSRAM).
 static BUNDLE: &[u8] = include_bytes!("../../models/m4-160x120.todm");
 /// The embedded camera frame: raw RGB, 160 x 120 (`docs/firmware.md`).
