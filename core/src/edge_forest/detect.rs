@@ -1595,6 +1595,60 @@ pub(crate) mod tests {
         assert_eq!(tested, 6);
     }
 
+    /// A model given another count of trees per location detects exactly as a section stored
+    /// with that count, the count changes the result, and counts outside 1..=T are errors.
+    #[test]
+    fn trees_per_location_override_equals_a_section_stored_with_it() {
+        let trees = 5;
+        let section = random_forest_section(trees, 77);
+        let model = EdgeForestModel::parse(&section).expect("random forest parses");
+        assert_eq!(model.trees_per_location(), 4);
+        let (w, h) = (45, 38);
+        let mut s = 12_345u32;
+        let rgb: Vec<[u8; 3]> = (0..w * h)
+            .map(|i| {
+                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                let base = if (i % w / 6 + i / w / 4) % 2 == 0 {
+                    40
+                } else {
+                    190
+                };
+                [base + (s >> 28) as u8, (s >> 21) as u8, (s >> 13) as u8 / 3]
+            })
+            .collect();
+        let view = ImageView::new(&rgb, w, h).expect("view");
+        // Sharpen 0: the random leaves have one segment, which sharpening leaves without edges.
+        let config = EdgeConfig {
+            sharpen: 0,
+            ..EdgeConfig::default()
+        };
+        let run = |m: &EdgeForestModel<'_>| {
+            let mut scratch = vec![0u8; detect_scratch_len(&config, w, h)];
+            let mut out = vec![0u16; w * h];
+            detect(m, &config, view, &mut scratch, &mut out).expect("detect");
+            out
+        };
+        let mut maps = Vec::new();
+        for n in 1..=trees {
+            let mut stored = section.clone();
+            stored[22..24].copy_from_slice(&(n as u16).to_le_bytes());
+            let stored = EdgeForestModel::parse(&stored).expect("patched section parses");
+            let given = model.with_trees_per_location(n).expect("n in range");
+            assert_eq!(given.trees_per_location(), n);
+            let map = run(&given);
+            assert_eq!(map, run(&stored), "{n} trees per location");
+            maps.push(map);
+        }
+        assert!(maps.iter().any(|m| m.iter().any(|&v| v > 0)), "some edges");
+        assert_ne!(maps[0], maps[trees - 1], "the count changes the map");
+        for n in [0, trees + 1] {
+            assert_eq!(
+                model.with_trees_per_location(n).err(),
+                Some(Error::ParameterOutOfRange)
+            );
+        }
+    }
+
     #[test]
     fn tap_offsets_agree_with_the_feature_decoder() {
         let (w, n) = (37usize, 37 * 29);

@@ -11,4 +11,4 @@ pub mod pad;
 pub mod rows;
 
 pub use detect::{detect, detect_scratch_len, EdgeConfig};
-pub use model::EdgeForestModel;
+pub use model::{EdgeForestModel, MAX_TREES_PER_LOCATION};

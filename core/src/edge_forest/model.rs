@@ -12,7 +12,7 @@ use super::features::{CELLS, FEATURES};
 use super::rows;
 use crate::bundle::{read_i32, read_u16, read_u32, Bundle};
 use crate::channels::CHANNELS;
-use crate::error::ModelError;
+use crate::error::{Error, ModelError};
 
 /// The section's tag.
 pub const TAG: [u8; 4] = *b"EDGF";
@@ -286,6 +286,20 @@ impl<'a> EdgeForestModel<'a> {
     /// Trees evaluated per location.
     pub fn trees_per_location(&self) -> usize {
         self.trees_per_location
+    }
+
+    /// The same forest evaluated with `n` trees per location instead of the bundle's count:
+    /// the trees do not depend on it, so fewer trees trade accuracy for time (`docs/edges.md`,
+    /// "Trees per location"). Errors unless 1 ≤ `n` ≤ [`Self::trees`] (and
+    /// ≤ [`MAX_TREES_PER_LOCATION`]); the result equals a bundle stored with `n`.
+    pub fn with_trees_per_location(self, n: usize) -> Result<Self, Error> {
+        if n == 0 || n > self.trees || n > MAX_TREES_PER_LOCATION {
+            return Err(Error::ParameterOutOfRange);
+        }
+        Ok(Self {
+            trees_per_location: n,
+            ..self
+        })
     }
 
     /// Nodes of all trees.

@@ -43,6 +43,11 @@ pub struct Args {
     /// Average over the scales 1/2, 1 and 2 (about 5x slower).
     #[arg(long)]
     pub multiscale: bool,
+    /// Trees evaluated per location, 1 up to the bundle's tree count, instead of the count
+    /// stored in the bundle: fewer trees are faster and less accurate (`docs/edges.md`, "Trees
+    /// per location"). Applies to `--float` too.
+    #[arg(long)]
+    pub trees_per_location: Option<usize>,
     /// Run the f64 float reference of every stage (host `reference::edges`) instead of the
     /// fixed-point core, with the same options and output format (slower; for measuring the
     /// core against it).
@@ -138,8 +143,20 @@ pub fn float_edge_map(
 pub fn run(args: Args) -> Result<()> {
     let bytes = read_model(&args.model)?;
     let bundle = Bundle::parse(&bytes).map_err(|e| anyhow!("{}: {e}", args.model.display()))?;
-    let model = EdgeForestModel::from_bundle(&bundle)
+    let mut model = EdgeForestModel::from_bundle(&bundle)
         .map_err(|e| anyhow!("{}: {e}", args.model.display()))?;
+    if let Some(n) = args.trees_per_location {
+        model = model.with_trees_per_location(n).map_err(|_| {
+            anyhow!(
+                "--trees-per-location {n}: {} has {} trees, so 1 to {} per location",
+                args.model.display(),
+                model.trees(),
+                model
+                    .trees()
+                    .min(tod_core::edge_forest::MAX_TREES_PER_LOCATION)
+            )
+        })?;
+    }
     let files = image_files(&args.input)?;
     prepare_dir(&args.out, args.force)?;
     let config = EdgeConfig {
@@ -202,6 +219,7 @@ mod tests {
             thin: true,
             sharpen: 2,
             multiscale: false,
+            trees_per_location: None,
             float: false,
             force: false,
         }
@@ -228,6 +246,21 @@ mod tests {
         assert!(a.pixels().any(|p| p.0[0] > 0));
         // A second run needs --force.
         assert!(run(args(&model, &input, &out)).is_err());
+
+        // --trees-per-location: within the bundle's 2 trees it runs, and one tree gives a
+        // map of its own; beyond them the error names the option, the file and the range.
+        let mut one = args(&model, &input, &dir.join("one"));
+        one.trees_per_location = Some(1);
+        run(one).unwrap();
+        let a1 = imageio::read_gray16(&dir.join("one").join("a.png"), Some((40, 30))).unwrap();
+        assert_ne!(a1, a);
+        let mut three = args(&model, &input, &dir.join("three"));
+        three.trees_per_location = Some(3);
+        let e = format!("{:#}", run(three).unwrap_err());
+        assert!(
+            e.contains("--trees-per-location 3") && e.contains("m.todm") && e.contains("1 to 2"),
+            "{e}"
+        );
 
         // Missing, corrupt and foreign model files: the error names the file and the cause.
         let missing = dir.join("none.todm");
