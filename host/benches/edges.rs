@@ -5,7 +5,8 @@
 //!
 //! The `bsds-100007` group runs the trained forest on a real BSDS500 test image (read from
 //! `../shared/data/bsds500`, skipped with a note when that folder is absent), unthinned too:
-//! the case `scripts/opencv-edges.sh` times in OpenCV with the same trees.
+//! the case `scripts/opencv-edges.sh` times in OpenCV with the same trees; and at the default
+//! settings with 1, 2 and 3 trees per location instead of 4.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
@@ -141,6 +142,20 @@ fn real_image(c: &mut Criterion, model: &EdgeForestModel<'_>) {
                 })
             });
         }
+    }
+    // Fewer trees per location than the bundle's 4, at the default settings (sharpen 2,
+    // thinned): the speed side of `docs/edges.md`, "Trees per location".
+    let cfg = EdgeConfig::default();
+    let mut scratch = vec![0u8; detect_scratch_len(&cfg, w, h)];
+    let mut out = vec![0u16; w * h];
+    for n in 1..model.trees_per_location() {
+        let fewer = model.with_trees_per_location(n).expect("fewer trees");
+        g.bench_function(format!("trained/bsds-100007/sharpen2/trees{n}"), |b| {
+            b.iter(|| {
+                detect(&fewer, &cfg, view, &mut scratch, &mut out).expect("detects");
+                black_box(&out);
+            })
+        });
     }
     g.finish();
 }
